@@ -1,0 +1,37 @@
+# semkp: two commands, `make train` and `make test`, each doing its own set-up.
+PYTHON ?= python3
+VENV   ?= .venv
+# A CPU build by default (on these machines the wheel lies on local disk).
+# GPU users: make install TORCH="torch==2.13.0 --index-url https://download.pytorch.org/whl/cu126"
+TORCH  ?= torch==2.13.0
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: install train test test-all test-slow bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --upgrade pip setuptools wheel
+	$(PY) -m pip install $(TORCH)
+	$(PY) -m pip install -e '.[test]'
+	touch $(STAMP)
+
+train: $(STAMP)
+	$(PY) -m semkp.train $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest -q -m "not slow" $(ARGS)
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow $(ARGS)
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q $(ARGS)
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py $(ARGS)
+
+clean:
+	rm -rf $(VENV) build *.egg-info

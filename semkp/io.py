@@ -1,0 +1,270 @@
+"""Files in the original implementation's layout (RIG.md), read and written as-is:
+
+    ROOT/clouds/NAME.ply              vertex x, y, z (float), label (uint, camera id),
+                                      optionally nx, ny, nz, curvature
+    ROOT/annotations/NAME.csv         m rows "x,y,z", no header, in keypoint order
+    ROOT/preprocessed_data/NAME.npz   vertices (n,3) f32, normals (n,3) f32, labels (n,) u32,
+                                      curvature (n,) f32, distance_on_the_manifold (n,m) f64,
+                                      gaussian_distance (n,m) f64, indexes (m,) i64
+
+Every reader raises `SemkpError` naming the file and the problem; every writer writes
+a temp file next to the target and renames it, so a killed run never leaves a
+half-written file under the final name.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from semkp.errors import SemkpError
+from semkp.scan import Scan
+
+CLOUDS, ANNOTATIONS, PREPROCESSED = "clouds", "annotations", "preprocessed_data"
+
+NPZ_FIELDS = {  # name -> dtype, exactly as the original implementation writes them
+    "vertices": np.float32, "normals": np.float32, "labels": np.uint32,
+    "curvature": np.float32, "distance_on_the_manifold": np.float64,
+    "gaussian_distance": np.float64, "indexes": np.int64,
+}
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temp path in the target's folder; rename it onto `path` on success,
+    delete it on any error. Same folder, so the rename is atomic on POSIX."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp" + path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+# ----------------------------------------------------------------------------- PLY
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+
+
+def _parse_ply_header(f, path: Path):
+    if f.readline().strip() != b"ply":
+        raise SemkpError("not a PLY file (no 'ply' magic)", path)
+    fmt, elements = None, []  # elements: [name, count, [(prop, dtype) | (prop, None)]]
+    while True:
+        line = f.readline()
+        if not line:
+            raise SemkpError("PLY header has no end_header", path)
+        words = line.decode("ascii", "replace").split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "end_header":
+            break
+        if words[0] == "format":
+            fmt = words[1]
+        elif words[0] == "element":
+            elements.append([words[1], int(words[2]), []])
+        elif words[0] == "property":
+            if not elements:
+                raise SemkpError("PLY property before any element", path)
+            if words[1] == "list":
+                elements[-1][2].append((words[-1], None))
+            elif words[1] in _PLY_TYPES:
+                elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
+            else:
+                raise SemkpError(f"PLY property type '{words[1]}' unknown", path)
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise SemkpError(f"PLY format '{fmt}' unsupported", path)
+    return fmt, elements
+
+
+def read_ply(path: str | Path) -> dict:
+    """Read the vertex element of a point-cloud PLY (ascii or binary).
+
+    Returns a dict: points (n,3) float32, camera (n,) int64 or None (from `label`),
+    normals (n,3) float32 or None, curvature (n,) float32 or None.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            fmt, elements = _parse_ply_header(f, path)
+            if not elements or elements[0][0] != "vertex":
+                raise SemkpError("PLY has no vertex element first", path)
+            _, n, props = elements[0]
+            if any(dt is None for _, dt in props):
+                raise SemkpError("PLY vertex element has list properties", path)
+            names = [p for p, _ in props]
+            for need in ("x", "y", "z"):
+                if need not in names:
+                    raise SemkpError(f"PLY vertex has no '{need}' property", path)
+            if fmt == "ascii":
+                rows = [f.readline() for _ in range(n)] if n else []
+                try:
+                    data = np.loadtxt(rows, dtype=np.float64, ndmin=2) if n else np.zeros((0, len(props)))
+                except ValueError as e:
+                    raise SemkpError(f"PLY ascii vertex data unreadable ({e})", path) from None
+                if data.shape != (n, len(props)):
+                    raise SemkpError(f"PLY ascii vertex data is {data.shape}, header says "
+                                     f"{(n, len(props))}", path)
+                cols = {p: data[:, i] for i, p in enumerate(names)}
+            else:
+                end = "<" if fmt == "binary_little_endian" else ">"
+                dtype = np.dtype([(p, end + dt) for p, dt in props])
+                buf = f.read(dtype.itemsize * n)
+                if len(buf) < dtype.itemsize * n:
+                    raise SemkpError(f"PLY truncated: {len(buf)} of {dtype.itemsize * n} "
+                                     "vertex bytes", path)
+                arr = np.frombuffer(buf, dtype=dtype, count=n)
+                cols = {p: arr[p] for p in names}
+    except OSError as e:
+        raise SemkpError(f"cannot read PLY ({e.strerror or e})", path) from None
+    points = np.stack([cols["x"], cols["y"], cols["z"]], axis=1).astype(np.float32)
+    camera = cols["label"].astype(np.int64) if "label" in cols else None
+    normals = (np.stack([cols["nx"], cols["ny"], cols["nz"]], axis=1).astype(np.float32)
+               if all(k in cols for k in ("nx", "ny", "nz")) else None)
+    curvature = cols["curvature"].astype(np.float32) if "curvature" in cols else None
+    return {"points": points, "camera": camera, "normals": normals, "curvature": curvature}
+
+
+def write_ply(path: str | Path, points: np.ndarray, camera: np.ndarray | None = None,
+              normals: np.ndarray | None = None, curvature: np.ndarray | None = None) -> None:
+    """Write a binary little-endian PLY: x, y, z float, label uint (camera id),
+    optionally nx, ny, nz, curvature float. Atomic."""
+    points = np.asarray(points)
+    n = points.shape[0]
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if camera is not None:
+        fields.append(("label", "<u4"))
+    if normals is not None:
+        fields += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
+    if curvature is not None:
+        fields.append(("curvature", "<f4"))
+    arr = np.empty(n, dtype=np.dtype(fields))
+    arr["x"], arr["y"], arr["z"] = points[:, 0], points[:, 1], points[:, 2]
+    if camera is not None:
+        arr["label"] = np.asarray(camera)
+    if normals is not None:
+        arr["nx"], arr["ny"], arr["nz"] = normals[:, 0], normals[:, 1], normals[:, 2]
+    if curvature is not None:
+        arr["curvature"] = curvature
+    ply_name = {"<f4": "float", "<u4": "uint"}
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {n}"]
+    header += [f"property {ply_name[dt]} {name}" for name, dt in fields]
+    header.append("end_header")
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        f.write(("\n".join(header) + "\n").encode("ascii"))
+        f.write(arr.tobytes())
+
+
+# ----------------------------------------------------------------------------- CSV
+def read_annotations(path: str | Path, m: int | None = None) -> np.ndarray:
+    """Read m rows "x,y,z" (no header) -> (m, 3) float64; checks row count and values."""
+    path = Path(path)
+    if not path.is_file():
+        raise SemkpError("annotation file missing", path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise SemkpError(f"cannot read annotation file ({e})", path) from None
+    rows = [r for r in text.splitlines() if r.strip()]
+    out = []
+    for i, row in enumerate(rows, 1):
+        cells = [c.strip() for c in row.split(",")]
+        if len(cells) != 3:
+            raise SemkpError(f"row {i} has {len(cells)} values, expected 3 (x,y,z)", path)
+        try:
+            out.append([float(c) for c in cells])
+        except ValueError:
+            raise SemkpError(f"row {i} is not numeric: '{row.strip()}'", path) from None
+    kp = np.array(out, dtype=np.float64).reshape(-1, 3)
+    if m is not None and kp.shape[0] != m:
+        raise SemkpError(f"{kp.shape[0]} keypoint rows, the schema has {m}", path)
+    if not np.isfinite(kp).all():
+        raise SemkpError("keypoint coordinates contain NaN or inf", path)
+    return kp
+
+
+def write_annotations(path: str | Path, keypoints: np.ndarray) -> None:
+    """Write (m, 3) keypoints as m rows "x,y,z" (full float precision). Atomic."""
+    keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
+    lines = "".join(f"{x!r},{y!r},{z!r}\n" for x, y, z in keypoints.tolist())
+    with atomic_path(path) as tmp:
+        tmp.write_text(lines)
+
+
+# ----------------------------------------------------------------------------- NPZ
+def write_npz(path: str | Path, scan: Scan, gaussian: np.ndarray) -> None:
+    """Write a preprocessed scan with the original field names and dtypes. Atomic.
+    Needs scan.geodesic; normals and curvature default to zeros when absent."""
+    if scan.geodesic is None:
+        raise SemkpError("scan has no geodesic distances to write", path)
+    n = scan.n
+    arrays = {
+        "vertices": scan.points,
+        "normals": scan.normals if scan.normals is not None else np.zeros((n, 3)),
+        "labels": scan.camera,
+        "curvature": scan.curvature if scan.curvature is not None else np.zeros(n),
+        "distance_on_the_manifold": scan.geodesic,
+        "gaussian_distance": gaussian,
+        "indexes": scan.keypoint_index,
+    }
+    arrays = {k: np.asarray(v).astype(NPZ_FIELDS[k]) for k, v in arrays.items()}
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+
+def read_npz(path: str | Path, keypoints: np.ndarray | None = None) -> Scan:
+    """Read a preprocessed npz (original field names) into a Scan.
+
+    The npz holds keypoint indices, not coordinates: the keypoints are the indexed
+    vertices unless `keypoints` (m,3) is given (e.g. the annotation CSV).
+    A truncated, corrupt or inconsistent file raises SemkpError naming the fix.
+    """
+    path = Path(path)
+    fix = "delete it or rerun preprocess with overwrite=true"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("vertices", "indexes", "distance_on_the_manifold") if k not in z]
+            if missing:
+                raise SemkpError(f"npz lacks field(s) {missing}; {fix}", path)
+            d = {k: z[k] for k in z.files if k in NPZ_FIELDS}
+    except SemkpError:
+        raise
+    except FileNotFoundError:
+        raise SemkpError("npz file missing", path) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise SemkpError(f"npz is truncated or corrupt ({type(e).__name__}: {e}); {fix}",
+                         path) from None
+    v = d["vertices"]
+    n = v.shape[0] if v.ndim == 2 else -1
+    idx = d["indexes"].reshape(-1)
+    for key, shape in (("labels", (n,)), ("normals", (n, 3)), ("curvature", (n,)),
+                       ("distance_on_the_manifold", (n, idx.size)),
+                       ("gaussian_distance", (n, idx.size))):
+        if key in d and d[key].shape != shape:
+            raise SemkpError(f"npz arrays disagree: {key} is {d[key].shape}, expected {shape} "
+                             f"for {n} vertices and {idx.size} keypoints; {fix}", path)
+    if n < 0 or v.shape[1] != 3:
+        raise SemkpError(f"npz vertices are {v.shape}, expected (n, 3); {fix}", path)
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        raise SemkpError(f"npz keypoint indexes out of range 0..{n - 1}; {fix}", path)
+    try:
+        return Scan(points=v, camera=d.get("labels"), keypoint_index=idx,
+                    keypoints=v[idx] if keypoints is None else keypoints,
+                    geodesic=d["distance_on_the_manifold"], normals=d.get("normals"),
+                    curvature=d.get("curvature"), name=path.stem)
+    except SemkpError as e:
+        raise SemkpError(f"{e.problem}; {fix}", path) from None
