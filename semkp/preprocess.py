@@ -26,6 +26,10 @@ from semkp.geodesic import LAPLACIAN_K, geodesic_distances, knn, normals_and_cur
 from semkp.scan import Scan
 
 
+#: Neighbours for PCA normals and curvature (a common choice; 30 costs 2.5x more).
+NORMAL_K = 12
+
+
 @dataclass
 class PreprocessSummary:
     done: int = 0
@@ -75,8 +79,8 @@ def preprocess_scan(ply: Path, csv: Path, out: Path, m: int, n_points: int = 200
     nn_idx = knn(pts.astype(np.float64), LAPLACIAN_K)[1]
     if raw["normals"] is not None and raw["curvature"] is not None:
         normals, curvature = raw["normals"][rows], raw["curvature"][rows]
-    else:  # PCA on the neighbourhoods the geodesic step needs anyway
-        normals, curvature = normals_and_curvature(pts, nn_idx)
+    else:  # PCA on the nearest NORMAL_K of the neighbourhoods the geodesic step needs anyway
+        normals, curvature = normals_and_curvature(pts, nn_idx[:, :NORMAL_K])
     try:
         geo = geodesic_distances(pts, kp_index, t_coef=t_coef, knn_idx=nn_idx, name=str(ply))
     except SemkpError as e:

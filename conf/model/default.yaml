@@ -1,0 +1,6 @@
+_target_: semkp.module.KeypointModule
+optimizer: ${optim.optimizer}
+scheduler: ${optim.scheduler}
+keypoint_names: ${keypoints.names}
+image_every_n_epochs: 5     # TensorBoard picture of predicted vs target heat
+pck_cm: [5.0, 10.0]

@@ -1,0 +1,92 @@
+# Generator of the embedded synthetic data set (semkp.synthetic): the default data of
+# `semkp.train`. Every value is read by semkp/synthetic/config.py, which rejects unknown
+# and missing keys. The whole node (resolved) is the cache key of ensure_synthetic.
+# Lengths in metres, angles in degrees. Facts behind the numbers: ../shared/RIG.md.
+version: 1              # bump when the generator's output changes for the same config
+seed: 0                 # with (cohort, animal index) it seeds every random draw
+n_points: 20000         # points per scan after filtering (random subset)
+cohorts:                # name -> number of animals; each cohort has its own calibration
+  train: 274
+  test: 136
+
+animal:                 # shape: [mean, low, high]; drawn as a clipped normal, sd = (high-low)/4
+  size_correlation: 0.6 # share of one common "frame size" factor among the length draws
+  hip_height: [1.30, 1.14, 1.45]
+  withers_ratio: [0.97, 0.95, 1.00]     # withers height / hip height
+  body_length: [1.45, 1.30, 1.60]       # point of shoulder to pin bone
+  chest_depth: [0.66, 0.62, 0.75]
+  rib_width: [0.65, 0.55, 0.75]
+  hip_width: [0.48, 0.42, 0.58]
+  shoulder_width: [0.45, 0.38, 0.53]
+  forearm_diameter: [0.14, 0.11, 0.17]
+  cannon_diameter: [0.07, 0.06, 0.08]
+  neck_length: [0.45, 0.35, 0.55]
+  neck_diameter: [0.40, 0.32, 0.50]
+  head_length: [0.48, 0.42, 0.53]
+  head_width: [0.22, 0.18, 0.25]
+  belly_sag: [0.04, 0.00, 0.08]         # belly below the chest floor
+  hump_probability: 0.2                 # Brahman-cross hump over the withers
+  hump_height: [0.05, 0.10]             # uniform when present
+  tail_probability: 0.95
+
+posture:                # uniform in +-value unless said otherwise
+  leg_swing: 17.5       # each leg fore/aft from vertical
+  leg_spread: 0.05      # lateral foot displacement
+  neck_pitch: 30.0
+  neck_yaw: 10.0
+  yaw: 15.0             # whole animal; reduced until the trunk fits the race
+  lateral_offset: 0.05  # from the race centre line (also limited by the race)
+  forward_offset: 0.08  # along the race
+
+rig:
+  race_center_x: 0.85   # the real scans' frame: race centre line at x 0.85
+  race_width: 0.72      # a little wider than a standard 0.675..0.70 race
+  floor_z: -1.20        # rig frame: origin near the top of an average back
+  animal_y: -0.30       # y of the animal's point of shoulder (before forward_offset)
+  center_y: 0.35        # middle of the camera rows along the race
+  camera_spacing: 0.40  # along the race, within a row
+  side_x: 0.88          # camera distance from the race centre line
+  lower_z: -0.375
+  lower_pitch: 0.0      # degrees down
+  upper_z: 0.40
+  upper_pitch: 25.0
+  top_z: 1.05
+  calibration_rotation: 0.15     # sd per axis of the per-cohort pose error, degrees
+  calibration_translation: 0.002 # sd per axis, metres
+  kickboard_height: 0.45         # solid lower race wall (floor up)
+  rail_z: 0.45                   # top rail centre
+  box_margin: 0.015              # race box = inside the walls minus this margin
+  floor_margin: 0.03
+  box_y: [-0.75, 1.45]           # race box along the race (front gate, rear gate)
+
+sensor:
+  width: 424            # depth image; 848 x 480 is the D435's best mode
+  height: 240
+  focal_848: 426.0      # focal length in px at 848 wide (scaled with width)
+  noise_focal_px: 426.0 # f of the noise model: the real scans are taken at 848 x 480
+  baseline: 0.05
+  subpixel: 0.08
+  min_range: 0.17
+  max_range: 3.0
+  grazing: [72.0, 86.0] # incidence angles (deg) over which pixels fade out to holes
+  patch_fraction: 0.03  # image share lost to random dropout patches
+  patch_cell: 12        # patch size scale, px at 424 wide
+  pixel_dropout_side: 0.0
+  pixel_dropout_top: 0.6  # the real top camera returns few valid pixels (RIG.md shares)
+  edge_jump: 0.04       # depth step that makes a pixel a depth edge
+  flying_probability: 0.3
+  flying_max_trail: 0.3
+  missing_frame_probability: 0.0
+
+filter:
+  max_points: 80000     # random subset before filtering: keeps ROR/SOR fast and density fixed
+  ror_radius: 0.02
+  ror_min_neighbors: 4
+  sor_k: 8
+  sor_std_ratio: 2.0
+
+preprocess:             # passed to semkp.preprocess.preprocess_folder
+  max_snap_distance: 0.05
+  t_coef: 1.0
+  target_form: reference
+  eps: 10.0

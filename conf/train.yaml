@@ -1,0 +1,26 @@
+# python -m semkp.train [backbone=pointnet2|kpconv] [aug=all|none|scale|...] [trainer=cpu|gpu|ddp]
+# One defaults list names every group once; a run is this list plus overrides.
+defaults:
+  - _self_
+  - keypoints: cattle
+  - target: reference
+  - data: synthetic
+  - split: full
+  - aug: all
+  - backbone: pointnet2
+  - optim: sgd
+  - model: default
+  - callbacks: default
+  - logger: tensorboard
+  - trainer: cpu
+  - paths: default
+  - hydra: default
+  - experiment: null
+  - debug: null
+
+task_name: train
+tags: [dev]
+seed: 42
+train: true
+test: true            # evaluate the test cohort with the best checkpoint after fit
+ckpt_path: null       # resume: a checkpoint path, or "last" for this run dir's last.ckpt

@@ -1,0 +1,93 @@
+"""`python -m semkp.train backbone=kpconv aug=all`: fit, then test with the best checkpoint.
+
+Hydra composes conf/train.yaml; every part is built with `hydra.utils.instantiate`
+from its `_target_`. `train(cfg)` can be called without the CLI (tests do) and returns
+the metrics; the CLI prints the run directory at the end.
+"""
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import lightning as L
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from semkp.errors import SemkpError
+from semkp.scan import KeypointSchema
+
+log = logging.getLogger("semkp.train")
+
+
+def _instantiate_dict(cfg: DictConfig | None) -> list:
+    """Instantiate every `_target_` entry of a {name: node} group (callbacks, loggers)."""
+    if not cfg:
+        return []
+    return [instantiate(node) for node in cfg.values() if node and "_target_" in node]
+
+
+def _resolve_ckpt(ckpt_path: str | None, output_dir: Path) -> str | None:
+    if ckpt_path in (None, "", "null"):
+        return None
+    if ckpt_path == "last":
+        last = output_dir / "checkpoints" / "last.ckpt"
+        if not last.is_file():
+            raise SemkpError("ckpt_path=last but this run has no last checkpoint", last)
+        return str(last)
+    if not Path(ckpt_path).is_file():
+        raise SemkpError("checkpoint not found", ckpt_path)
+    return ckpt_path
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Fit and test as configured; returns {metric name: value} (train/val/test)."""
+    L.seed_everything(cfg.seed, workers=True)
+    output_dir = Path(cfg.paths.output_dir)
+    schema = KeypointSchema.from_config(cfg.keypoints)
+    net = instantiate(cfg.backbone, out_channels=schema.m)
+    datamodule = instantiate(cfg.data, precompute=net.make_precompute())
+    model = instantiate(cfg.model, net=net)
+    callbacks = _instantiate_dict(cfg.get("callbacks"))
+    loggers = _instantiate_dict(cfg.get("logger"))
+    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    if trainer.global_rank == 0:
+        output_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(cfg, output_dir / "config.yaml", resolve=False)
+    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), output_dir)
+    metrics: dict[str, float] = {}
+    if cfg.get("train", True):
+        trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
+        metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+    if cfg.get("test", True):
+        best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
+        if not best or cfg.trainer.get("fast_dev_run"):
+            best = None  # fast_dev_run saves no checkpoint: test the weights in memory
+        trainer.test(model, datamodule=datamodule, ckpt_path=best)
+        metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+    for lg in loggers:
+        lg.finalize("success")
+    return metrics
+
+
+def main(cfg: DictConfig) -> float | None:
+    """CLI body: run, print the run dir, return the metric a sweeper would optimise."""
+    try:
+        metrics = train(cfg)
+    except SemkpError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(1)
+    out = cfg.paths.output_dir
+    if L.fabric.utilities.rank_zero.rank_zero_only.rank == 0:
+        shown = {k: round(v, 4) for k, v in metrics.items()
+                 if k.split("/")[-1] in ("loss", "kp_rmse", "kp_rmse_best", "pck5", "pck10")}
+        print(f"metrics: {shown}")
+        print(f"run directory: {out}")
+    return metrics.get("val/kp_rmse_best")
+
+
+if __name__ == "__main__":
+    import hydra
+    from semkp.cli import CONF_DIR
+
+    hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(main)()
