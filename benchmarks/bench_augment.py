@@ -35,14 +35,17 @@ def make_scan(n: int = 20000, cameras: int = 17, m: int = 6, seed: int = 0) -> S
                 curvature=rng.random(n).astype(np.float32), name="bench")
 
 
-def median_ms(fn, runs: int) -> tuple[float, float]:
-    ts = []
+def median_ms(fn, runs: int) -> tuple[float, float, float]:
+    """(median wall ms, 90th percentile wall ms, median CPU ms of this process). The CPU
+    time leaves out time the scheduler gave to other processes on a shared machine."""
+    ts, cs = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
+        cs.append(time.process_time() - c0)
     ts = np.array(ts) * 1e3
-    return float(np.median(ts)), float(np.percentile(ts, 90))
+    return float(np.median(ts)), float(np.percentile(ts, 90)), float(np.median(cs) * 1e3)
 
 
 def main() -> None:
@@ -50,27 +53,35 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=300)
     ap.add_argument("--points", type=int, default=20000)
     args = ap.parse_args()
-    try:  # torch may already be imported by a caller; keep it to one thread too
-        import torch
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
     scan = make_scan(args.points)
     cams = np.unique(scan.camera)
     rng = np.random.default_rng(1)
     params = [sample_params(rng, ALL, cams, CATTLE) for _ in range(args.runs)]
-    it = iter(params * 2)
-    for _ in range(10):  # warm-up
-        apply(scan, next(iter(params)), {"form": "reference", "eps": 10})
-    rows = [
-        ("sample_params (all)", median_ms(lambda: sample_params(rng, ALL, cams, CATTLE), args.runs)),
-        ("apply (all on)", median_ms(lambda: apply(scan, next(it), {"form": "reference", "eps": 10}),
-                                     args.runs)),
-        ("no-aug targets", median_ms(lambda: compute_targets(scan), args.runs)),
-    ]
-    print(f"{args.points} points, 17 cameras, 6 keypoints, single thread, {args.runs} runs")
-    for name, (med, p90) in rows:
-        print(f"  {name:22s} median {med:6.2f} ms   p90 {p90:6.2f} ms")
+    ref = {"form": "reference", "eps": 10}
+
+    def rows():
+        it = iter(params)
+        it2 = iter(params)
+        return [
+            ("sample_params", median_ms(lambda: sample_params(rng, ALL, cams, CATTLE), args.runs)),
+            ("apply, loader path", median_ms(lambda: apply(scan, next(it), ref, extras=False), args.runs)),
+            ("apply, with extras", median_ms(lambda: apply(scan, next(it2), ref), args.runs)),
+            ("no-aug targets", median_ms(lambda: compute_targets(scan, ref), args.runs)),
+        ]
+
+    print(f"{args.points} points, 17 cameras, 6 keypoints, every augmentation on (flip p=1), "
+          f"single thread, median of {args.runs} runs")
+    print("loader path: extras=False, what the training loader calls (no normals/curvature/Dg* out)")
+    for title, tune in (("glibc malloc defaults", False),
+                        ("malloc keeps freed memory (semkp.data.keep_freed_memory, as in loader workers)", True)):
+        if tune:
+            from semkp.data import keep_freed_memory
+            keep_freed_memory()
+        for _ in range(10):  # warm-up: imports, allocator
+            apply(scan, params[0], ref)
+        print(f"-- {title}")
+        for name, (med, p90, cpu) in rows():
+            print(f"  {name:20s} median {med:6.2f} ms  p90 {p90:6.2f} ms  (CPU median {cpu:5.2f} ms)")
 
 
 if __name__ == "__main__":

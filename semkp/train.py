@@ -46,7 +46,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
     output_dir = Path(cfg.paths.output_dir)
     schema = KeypointSchema.from_config(cfg.keypoints)
     net = instantiate(cfg.backbone, out_channels=schema.m)
-    datamodule = instantiate(cfg.data, precompute=net.make_precompute())
+    # _partial_: the precompute object goes in as-is (instantiate would turn a dataclass
+    # passed as a kwarg into a config node).
+    datamodule = instantiate(cfg.data, _partial_=True)(precompute=net.make_precompute())
     model = instantiate(cfg.model, net=net)
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))

@@ -40,24 +40,25 @@ posture:                # uniform in +-value unless said otherwise
 
 rig:
   race_center_x: 0.85   # the real scans' frame: race centre line at x 0.85
-  race_width: 0.72      # a little wider than a standard 0.675..0.70 race
+  race_width: 0.84      # wider than a standard 0.675..0.70 race: real scans span 0.79 m in x
   floor_z: -1.20        # rig frame: origin near the top of an average back
   animal_y: -0.30       # y of the animal's point of shoulder (before forward_offset)
-  center_y: 0.35        # middle of the camera rows along the race
-  camera_spacing: 0.40  # along the race, within a row
-  side_x: 0.88          # camera distance from the race centre line
-  lower_z: -0.375
-  lower_pitch: 0.0      # degrees down
-  upper_z: 0.40
+  center_y: 0.45        # middle of the camera rows along the race
+  camera_spacing: 0.37  # along the race, within a row (real rig: 0.35..0.45)
+  side_x: 0.93          # camera distance from the race centre line (~0.6 m from the flank)
+  lower_z: -0.38
+  lower_pitch: 5.0      # degrees down ("about horizontally"; keeps short animals' leg tops in view)
+  upper_z: 0.42
   upper_pitch: 25.0
-  top_z: 1.05
+  top_z: 0.85           # 0.7..1.0 m above the back
+  top_y: 0.40           # strip of the back from the neck's base to the hips
   calibration_rotation: 0.15     # sd per axis of the per-cohort pose error, degrees
   calibration_translation: 0.002 # sd per axis, metres
-  kickboard_height: 0.45         # solid lower race wall (floor up)
+  kickboard_height: 0.45         # solid lower wall, below the near cameras' view
   rail_z: 0.45                   # top rail centre
   box_margin: 0.015              # race box = inside the walls minus this margin
   floor_margin: 0.03
-  box_y: [-0.75, 1.45]           # race box along the race (front gate, rear gate)
+  box_y: [-0.80, 1.45]           # race box along the race (front gate, rear gate)
 
 sensor:
   width: 424            # depth image; 848 x 480 is the D435's best mode
@@ -68,22 +69,23 @@ sensor:
   subpixel: 0.08
   min_range: 0.17
   max_range: 3.0
-  grazing: [72.0, 86.0] # incidence angles (deg) over which pixels fade out to holes
+  grazing: [78.0, 89.0] # incidence angles (deg) over which pixels fade out to holes
   patch_fraction: 0.03  # image share lost to random dropout patches
   patch_cell: 12        # patch size scale, px at 424 wide
   pixel_dropout_side: 0.0
-  pixel_dropout_top: 0.6  # the real top camera returns few valid pixels (RIG.md shares)
+  pixel_dropout_top: 0.6 # the real top camera returns few valid pixels (RIG.md shares)
   edge_jump: 0.04       # depth step that makes a pixel a depth edge
   flying_probability: 0.3
   flying_max_trail: 0.3
   missing_frame_probability: 0.0
 
 filter:
-  max_points: 80000     # random subset before filtering: keeps ROR/SOR fast and density fixed
+  max_points: 60000     # random subset before filtering: keeps ROR/SOR fast and density fixed
   ror_radius: 0.02
   ror_min_neighbors: 4
   sor_k: 8
   sor_std_ratio: 2.0
+  max_keypoint_gap: 0.02  # redraw an animal with a keypoint this far from its cloud (unseen)
 
 preprocess:             # passed to semkp.preprocess.preprocess_folder
   max_snap_distance: 0.05

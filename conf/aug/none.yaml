@@ -1,0 +1,23 @@
+# The paper's augmentations (Falque et al., ICRA 2023, Sec. III-D), all off.
+# Every file of this group has this one shape: per part `enabled` and its parameters
+# (semkp.augment.check_config rejects unknown keys). The other files switch parts on,
+# e.g. `aug=scale`, `aug=all`, `aug=all aug.dropout.keep_prob=0.8` (the original code).
+calibration:            # per camera: rotation about its points' centroid, and a shift
+  enabled: false
+  rotation_sigma: 0.03  # rad, sd of each rotation-vector component
+  translation_sigma: 0.02  # m, sd per axis
+dropout:                # drop all points of a camera (missing frames); never all cameras
+  enabled: false
+  keep_prob: 0.95       # paper; the original implementation used 0.8
+scale:                  # T_scale = diag(sx, sy, sz), each ~ N(1, sigma)
+  enabled: false
+  sigma: 0.1
+flip:                   # mirror x, relabel left <-> right (schema's flip_permutation)
+  enabled: false
+  prob: 0.5
+shear_sideway:          # y' = y + tan(theta) x, theta ~ N(0, theta_sigma)
+  enabled: false
+  theta_sigma: 0.15707963267948966  # pi/20 rad
+shear_forward:          # y' = y + tan(theta) z, theta ~ N(0, theta_sigma)
+  enabled: false
+  theta_sigma: 0.15707963267948966  # pi/20 rad

@@ -1,0 +1,21 @@
+# The embedded default: simulated rig scans, generated once and cached (semkp.synthetic).
+# Pick the generator preset with `synthetic@data.source.generator=tiny`.
+defaults:
+  - /synthetic@source.generator: default
+  - _self_
+
+_target_: semkp.data.KeypointDataModule
+_recursive_: false
+source:
+  kind: synthetic
+  cache_dir: ${oc.env:SEMKP_CACHE,'~/.cache/semkp'}  # ~ is expanded by semkp.data
+split: ${split}
+aug: ${aug}
+target: ${target}
+keypoints: ${keypoints}
+batch_size: 4
+eval_batch_size: null
+train_points: 16384
+num_workers: 2
+seed: ${oc.select:seed,0}
+pin_memory: false

@@ -1,0 +1,6 @@
+# The paper's sampling study: 200 training scans (a seeded subset; see full.yaml).
+defaults:
+  - full
+  - _self_
+
+n_train: 200

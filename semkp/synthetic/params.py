@@ -1,0 +1,101 @@
+"""Per-animal parameters: body shape and posture, drawn from the config's ranges.
+
+Legs are ordered like the keypoints that sit on them:
+`LEGS = (right_rear, right_front, left_front, left_rear)`; mirroring the animal in x
+swaps them by `LEG_MIRROR = (3, 2, 1, 0)`. The right side is -x (RIG.md).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from semkp.synthetic.config import AnimalRanges, PostureRanges
+
+LEGS = ("right_rear", "right_front", "left_front", "left_rear")
+LEG_SIDE = np.array([-1.0, -1.0, 1.0, 1.0])       # sign of x of each leg
+LEG_FRONT = np.array([False, True, True, False])  # fore legs
+LEG_MIRROR = (3, 2, 1, 0)
+
+# Lengths that scale with the animal's frame size and share its common factor.
+_SIZE_PARAMS = ("hip_height", "body_length", "chest_depth", "rib_width", "hip_width",
+                "shoulder_width", "forearm_diameter", "cannon_diameter", "neck_length",
+                "neck_diameter", "head_length", "head_width")
+
+
+@dataclass(frozen=True)
+class AnimalParams:
+    """One animal. Lengths in metres, angles in degrees.
+
+    Shape: the body dimensions of RIG.md (`withers_height` already includes the hump).
+    Posture: `leg_swing` (4,) fore(+, toward -y)/aft, `leg_spread` (4,) outward foot
+    displacement, neck pitch (+ raises the head) and yaw (+ turns the head to +x),
+    whole-body `yaw` (about z, + turns the head toward +x), `lateral_offset` (+x) and
+    `forward_offset` (+y) in the race.
+    """
+    hip_height: float
+    withers_height: float
+    body_length: float
+    chest_depth: float
+    rib_width: float
+    hip_width: float
+    shoulder_width: float
+    forearm_diameter: float
+    cannon_diameter: float
+    neck_length: float
+    neck_diameter: float
+    head_length: float
+    head_width: float
+    belly_sag: float
+    hump_height: float
+    has_tail: bool
+    leg_swing: tuple
+    leg_spread: tuple
+    neck_pitch: float
+    neck_yaw: float
+    yaw: float
+    lateral_offset: float
+    forward_offset: float
+
+    def replace(self, **kw) -> "AnimalParams":
+        return dataclasses.replace(self, **kw)
+
+
+def _clipped_normal(rng: np.random.Generator, spec: tuple, z: float) -> float:
+    mean, lo, hi = spec
+    return float(np.clip(mean + z * (hi - lo) / 4.0, lo, hi))
+
+
+def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
+                  posture: PostureRanges) -> AnimalParams:
+    """Draw one animal. The draw order is fixed, so one generator state gives one animal."""
+    rho = shape.size_correlation
+    common = rng.standard_normal()
+    own = rng.standard_normal(len(_SIZE_PARAMS))
+    z = rho * common + np.sqrt(1.0 - rho * rho) * own
+    size = {name: _clipped_normal(rng, getattr(shape, name), float(zi))
+            for name, zi in zip(_SIZE_PARAMS, z)}
+    withers_ratio = _clipped_normal(rng, shape.withers_ratio, rng.standard_normal())
+    belly_sag = _clipped_normal(rng, shape.belly_sag, rng.standard_normal())
+    has_hump = rng.random() < shape.hump_probability
+    hump = float(rng.uniform(*shape.hump_height)) if has_hump else 0.0
+    has_tail = bool(rng.random() < shape.tail_probability)
+    u = lambda half, n=None: rng.uniform(-half, half, n)
+    return AnimalParams(
+        withers_height=size["hip_height"] * withers_ratio + hump, belly_sag=belly_sag,
+        hump_height=hump, has_tail=has_tail,
+        leg_swing=tuple(float(v) for v in u(posture.leg_swing, 4)),
+        leg_spread=tuple(float(v) for v in u(posture.leg_spread, 4)),
+        neck_pitch=float(u(posture.neck_pitch)), neck_yaw=float(u(posture.neck_yaw)),
+        yaw=float(u(posture.yaw)), lateral_offset=float(u(posture.lateral_offset)),
+        forward_offset=float(u(posture.forward_offset)), **size)
+
+
+def mirror_animal(p: AnimalParams) -> AnimalParams:
+    """The animal mirrored in x about the race centre line: left and right legs swap
+    their posture, and every x-odd quantity (yaws, lateral offset) changes sign."""
+    perm = list(LEG_MIRROR)
+    return p.replace(leg_swing=tuple(p.leg_swing[i] for i in perm),
+                     leg_spread=tuple(p.leg_spread[i] for i in perm),
+                     neck_yaw=-p.neck_yaw, yaw=-p.yaw, lateral_offset=-p.lateral_offset)

@@ -1,0 +1,108 @@
+"""`semkp.train` composed from the real config, shrunk to the tiny synthetic preset."""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from semkp.cli import CONF_DIR
+from semkp.train import train
+
+REPO = Path(__file__).resolve().parent.parent
+
+# Small but real: tiny synthetic cohorts, few points, narrow nets.
+TINY = [
+    "synthetic@data.source.generator=tiny",
+    "data.num_workers=0",
+    "data.batch_size=2",
+    "data.train_points=1024",
+    "trainer.max_epochs=2",
+    "trainer.log_every_n_steps=1",
+]
+BACKBONE = {
+    "pointnet2": ["backbone=pointnet2", "backbone.npoint=[256,64,16,8]", "backbone.width=0.25"],
+    "kpconv": ["backbone=kpconv", "backbone.first_features=16", "backbone.first_grid=0.04"],
+}
+
+
+@pytest.fixture(scope="session")
+def cache_dir(tmp_path_factory):
+    """One generated tiny data set for the whole session (SEMKP_CACHE for subprocesses)."""
+    d = tmp_path_factory.mktemp("semkp_cache")
+    os.environ["SEMKP_CACHE"] = str(d)
+    return d
+
+
+def _cfg(out: Path, cache: Path, overrides: list[str]):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("train", overrides=[*TINY, f"data.source.cache_dir={cache}",
+                                           f"paths.output_dir={out}", *overrides])
+
+
+@pytest.mark.parametrize("backbone", ["pointnet2", "kpconv"])
+def test_fast_dev_run_each_backbone(tmp_path, cache_dir, backbone):
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE[backbone], "debug=fdr", "aug=all"])
+    metrics = train(cfg)
+    for key in ("train/loss", "val/loss", "val/kp_rmse", "test/kp_rmse", "test/pck10"):
+        assert math.isfinite(metrics[key]), key
+    assert 0 <= metrics["test/pck10"] <= 1
+
+
+def test_two_epochs_write_curves_checkpoints_and_config(tmp_path, cache_dir):
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "model.image_every_n_epochs=1"])
+    metrics = train(cfg)
+    assert (tmp_path / "checkpoints" / "last.ckpt").is_file()
+    assert len(list((tmp_path / "checkpoints").glob("epoch_*.ckpt"))) == 1  # the best
+    assert (tmp_path / "config.yaml").is_file()
+    events = list((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
+    assert events, "no TensorBoard event file"
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    acc = EventAccumulator(str(tmp_path / "tensorboard")).Reload()
+    tags = acc.Tags()
+    assert {"train/loss", "val/loss", "val/kp_rmse", "val/kp_rmse_best"} <= set(tags["scalars"])
+    assert "val/heat" in tags["images"]
+    assert len(acc.Scalars("val/loss")) == 2  # one per epoch
+    csv = (tmp_path / "csv" / "metrics.csv").read_text()
+    assert "val/kp_rmse" in csv.splitlines()[0]
+    assert metrics["val/kp_rmse_best"] <= metrics["val/kp_rmse"] + 1e-6
+
+
+def test_bad_checkpoint_path_is_one_clear_error(tmp_path, cache_dir):
+    from semkp.errors import SemkpError
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "ckpt_path=last"])
+    with pytest.raises(SemkpError, match="no last checkpoint"):
+        train(cfg)
+
+
+@pytest.mark.slow
+def test_resume_from_last_checkpoint_continues_the_run(tmp_path, cache_dir):
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=1", "test=false"])
+    train(cfg)
+    first = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
+    assert first["epoch"] == 0
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=2",
+                                     "ckpt_path=last", "test=false"])
+    train(cfg)
+    second = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
+    assert second["epoch"] == 1 and second["global_step"] == 2 * first["global_step"]
+
+
+@pytest.mark.slow
+def test_ddp_on_cpu_with_two_processes(tmp_path, cache_dir):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "semkp.train", *TINY, *BACKBONE["pointnet2"],
+           "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2",
+           "trainer.max_epochs=1", f"data.source.cache_dir={cache_dir}",
+           f"hydra.run.dir={out}"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "run directory:" in r.stdout
+    assert (out / "checkpoints" / "last.ckpt").is_file()
+    assert "world_size=2" in r.stderr or "distributed_backend=gloo" in r.stderr
