@@ -73,9 +73,9 @@ def main() -> None:
           f"single thread, median of {args.runs} runs")
     print("loader path: extras=False, what the training loader calls (no normals/curvature/Dg* out)")
     for title, tune in (("glibc malloc defaults", False),
-                        ("malloc keeps freed memory (semkp.data.keep_freed_memory, as in loader workers)", True)):
+                        ("malloc keeps freed memory (semkp.memory.keep_freed_memory, as in loader workers)", True)):
         if tune:
-            from semkp.data import keep_freed_memory
+            from semkp.memory import keep_freed_memory
             keep_freed_memory()
         for _ in range(10):  # warm-up: imports, allocator
             apply(scan, params[0], ref)

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from semkp.memory import keep_freed_memory
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
@@ -61,23 +63,6 @@ def toy_animal(n: int, seed: int = 0) -> np.ndarray:
             out.append(np.stack([ax[0] * np.cos(t), ax[0] * np.sin(t), h], 1) + c)
     pts = np.concatenate(out)
     return pts[rng.permutation(n)].astype(np.float32)
-
-
-def keep_freed_memory(limit: int = 1 << 30) -> bool:
-    """Make glibc keep freed blocks up to `limit` bytes instead of unmapping them.
-
-    PyTorch's CPU allocator is malloc; glibc hands blocks over 32 MiB back to the kernel
-    on free, so every train step faults in its ~1 GB of activations afresh. On this VM
-    that doubled a batch-4, 8192-point step (1.9 s against 0.95 s on one thread, sys time
-    0.25 s and 120k page faults per step). Returns False where mallopt is unavailable.
-    """
-    try:
-        import ctypes
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
-    return bool(libc.mallopt(m_mmap_threshold, limit)) and bool(libc.mallopt(m_trim_threshold, limit))
 
 
 def _times(fn, repeat, warmup=1, sync=lambda: None):

@@ -1,5 +1,6 @@
 # python -m semkp.synthesize [out=DIR] [synthetic=tiny] [n_jobs=2] [render=true]
-#   [synthetic.cohorts={train: 10}] [synthetic.seed=1]
+#   [synthetic.cohorts.train=10] [synthetic.seed=1] [~synthetic.cohorts.test]
+# (cohorts={...} merges into the preset's cohorts; ~synthetic.cohorts.NAME drops one)
 # Writes OUT/<cohort>/{clouds,annotations,preprocessed_data}/ for every cohort of the
 # generator config (conf/synthetic/*.yaml); out=null uses the cache folder that
 # `semkp.train` reads (CACHE/<config digest>).

@@ -224,7 +224,7 @@ def sample_params(rng: np.random.Generator, cfg: Mapping | None, cameras: Sequen
 #   `a.T` of such an array is the (n, m) view handed to rbf and to the Scan.
 # - Fresh n*m-sized temporaries cost page faults when malloc has returned the previous
 #   sample's memory to the OS (measured: ~600 faults, half the run time on the dev VM).
-#   Hence float32, out= buffers, few temporaries, and semkp.data.keep_freed_memory()
+#   Hence float32, out= buffers, few temporaries, and semkp.memory.keep_freed_memory()
 #   in the loader workers.
 
 

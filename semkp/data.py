@@ -17,8 +17,6 @@ nbrs (the backbone's precompute dict, or None when no precompute is injected).
 """
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -30,6 +28,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 from semkp import io
 from semkp.augment import augment, check_config, compute_targets
 from semkp.errors import SemkpError
+from semkp.memory import keep_freed_memory
 from semkp.scan import CATTLE, KeypointSchema, Scan
 
 
@@ -218,28 +217,8 @@ class Collate:
 
 
 # ----------------------------------------------------------------------------- workers
-def keep_freed_memory() -> bool:
-    """Ask glibc to keep freed memory for reuse (mallopt; no-op elsewhere). True if set.
-
-    Every sample allocates the same few MB of arrays; by default glibc hands them back
-    to the OS after each sample and page-faults them in again for the next one. On the
-    development VM that was ~600 faults and 2..4 ms of the ~5 ms that augmenting a
-    20000-point scan takes (benchmarks/bench_augment.py). Called in loader workers only,
-    which are processes of their own.
-    """
-    name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(name or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-    ok = mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1  # arrays up to 32 MB from the heap
-    return mallopt(M_TRIM_THRESHOLD, 256 << 20) == 1 and ok  # and keep it there
-
-
 def _worker_init(worker_id: int) -> None:
-    keep_freed_memory()
+    keep_freed_memory()  # see semkp.memory
     torch.set_num_threads(1)  # numpy work per worker; threads would oversubscribe cores
 
 

@@ -34,6 +34,10 @@ NPZ_FIELDS = {  # name -> dtype, exactly as the original implementation writes t
 }
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temp path in the target's folder; rename it onto `path` on success,
@@ -46,6 +50,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     tmp = Path(tmp)
     try:
         yield tmp
+        os.chmod(tmp, 0o644 & ~_UMASK)  # mkstemp makes 0600; finished files are ordinary files
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

@@ -18,12 +18,15 @@ class KeypointModule(L.LightningModule):
     """Wires `net` ((B,n,3) points -> (B,n,m) heat) to the loss, metrics and optimiser.
 
     optimizer / scheduler are factories (Hydra `_partial_: true`) taking the parameters
-    / the optimiser. `keypoint_names` label the per-keypoint metrics.
+    / the optimiser. `keypoint_names` label the per-keypoint metrics. `meta` (plain
+    dict, saved in every checkpoint's hyper-parameters) carries what inference needs
+    without the training config: the backbone config, the keypoint schema, the target
+    form and the preprocessing (`n_points`); see `semkp.train.checkpoint_meta`.
     """
 
     def __init__(self, net: nn.Module, optimizer: Callable, scheduler: Callable | None = None,
                  keypoint_names: Sequence[str] = (), image_every_n_epochs: int = 5,
-                 pck_cm: Sequence[float] = (5.0, 10.0)):
+                 pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None):
         super().__init__()
         self.save_hyperparameters(logger=False, ignore=["net"])
         self.net = net

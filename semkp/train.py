@@ -15,6 +15,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from semkp.errors import SemkpError
+from semkp.memory import keep_freed_memory
 from semkp.scan import KeypointSchema
 
 log = logging.getLogger("semkp.train")
@@ -40,16 +41,30 @@ def _resolve_ckpt(ckpt_path: str | None, output_dir: Path) -> str | None:
     return ckpt_path
 
 
+def checkpoint_meta(cfg: DictConfig) -> dict:
+    """What a checkpoint must carry to be used without the training config (plain dict)."""
+    plain = lambda node: OmegaConf.to_container(node, resolve=True) if node is not None else None
+    return {
+        "semkp_version": __import__("semkp").__version__,
+        "backbone": plain(cfg.backbone),
+        "keypoints": plain(cfg.keypoints),
+        "target": plain(cfg.target),
+        "n_points": int(OmegaConf.select(cfg, "data.source.generator.n_points", default=0) or 0) or None,
+        "train_points": OmegaConf.select(cfg, "data.train_points", default=None),
+    }
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit and test as configured; returns {metric name: value} (train/val/test)."""
     L.seed_everything(cfg.seed, workers=True)
+    keep_freed_memory()  # activations reuse freed pages instead of faulting in fresh ones
     output_dir = Path(cfg.paths.output_dir)
     schema = KeypointSchema.from_config(cfg.keypoints)
     net = instantiate(cfg.backbone, out_channels=schema.m)
     # _partial_: the precompute object goes in as-is (instantiate would turn a dataclass
     # passed as a kwarg into a config node).
     datamodule = instantiate(cfg.data, _partial_=True)(precompute=net.make_precompute())
-    model = instantiate(cfg.model, net=net)
+    model = instantiate(cfg.model, net=net, meta=checkpoint_meta(cfg))
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

@@ -114,7 +114,7 @@ def test_keypoints_on_the_cloud(cohort):
     assert dense.max() <= g.filter.max_keypoint_gap, dense
     # The annotation is the cloud point nearest to the true keypoint, kept in the scan.
     snap = np.stack([st.snap for st in cohort[3]])
-    assert snap.max() < 0.02, snap
+    assert snap.max() <= g.filter.max_keypoint_gap <= 0.02, snap
     for s in cohort[2]:
         d = np.linalg.norm(s.points[None].astype(np.float64) - s.keypoints[:, None], axis=2)
         assert d.min(axis=1).max() == 0.0  # every annotated keypoint is a vertex
@@ -276,10 +276,12 @@ def test_cli(tmp_path, capsys):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("synthesize", overrides=[
             f"out={tmp_path / 'out'}", "synthetic=tiny", "synthetic.cohorts={train: 1}",
+            "~synthetic.cohorts.test",
             "render=true", "progress=false"])
         bad = compose("synthesize", overrides=[f"out={tmp_path / 'bad'}", "synthetic=tiny",
                                                "synthetic.sensor.width=3"])
     assert main(cfg) == 0
+    assert not (tmp_path / "out" / "test").exists()
     out = tmp_path / "out" / "train"
     assert (out / "clouds" / "train_0000.ply").is_file()
     assert (out / "preprocessed_data" / "train_0000.npz").is_file()

@@ -52,8 +52,8 @@ rig:
   upper_pitch: 25.0
   top_z: 0.85           # 0.7..1.0 m above the back
   top_y: 0.40           # strip of the back from the neck's base to the hips
-  calibration_rotation: 0.15     # sd per axis of the per-cohort pose error, degrees
-  calibration_translation: 0.002 # sd per axis, metres
+  calibration_rotation: 0.12     # sd per axis of the per-cohort pose error, degrees
+  calibration_translation: 0.0016 # sd per axis, metres
   kickboard_height: 0.45         # solid lower wall, below the near cameras' view
   rail_z: 0.45                   # top rail centre
   box_margin: 0.015              # race box = inside the walls minus this margin

@@ -105,6 +105,7 @@ def summarize(stats: list[ScanStats]) -> dict:
         "cameras_present_min": int((sh > 0).sum(axis=1).min()),
         "top_share": (float(sh[:, 16].min()), float(sh[:, 16].mean()), float(sh[:, 16].max())),
         "side_share": (float(sh[:, :16].min()), float(sh[:, :16].mean()), float(sh[:, :16].max())),
+        "side_share_camera_mean": (float(sh[:, :16].mean(0).min()), float(sh[:, :16].mean(0).max())),
         "lower_share_mean": float(sh[:, [0, 1, 2, 3, 8, 9, 10, 11]].mean()),
         "upper_share_mean": float(sh[:, [4, 5, 6, 7, 12, 13, 14, 15]].mean()),
         "own_side_min": float(np.nanmin(own)), "own_side_mean": float(np.nanmean(own)),

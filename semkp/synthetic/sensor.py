@@ -12,7 +12,6 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 from embreex import mesh_construction, rtcore_scene
-from scipy.ndimage import zoom
 
 from semkp.synthetic.config import SensorConfig
 from semkp.synthetic.rig import Intrinsics
@@ -80,8 +79,20 @@ def _patch_mask(shape: tuple[int, int], s: SensorConfig, rng: np.random.Generato
     cell = max(1.0, s.patch_cell * W / 424.0)
     gh, gw = int(np.ceil(H / cell)) + 2, int(np.ceil(W / cell)) + 2
     coarse = rng.random((gh, gw))
-    field = zoom(coarse, (H / gh, W / gw), order=1, grid_mode=True, mode="nearest")[:H, :W]
+    (r0, r1, fr), (c0, c1, fc) = _bilinear_axis(H, gh), _bilinear_axis(W, gw)
+    top = coarse[r0][:, c0] * (1 - fc) + coarse[r0][:, c1] * fc
+    bottom = coarse[r1][:, c0] * (1 - fc) + coarse[r1][:, c1] * fc
+    field = top * (1 - fr)[:, None] + bottom * fr[:, None]
     return (field <= np.quantile(field, s.patch_fraction)).reshape(-1)
+
+
+@lru_cache(maxsize=8)
+def _bilinear_axis(n: int, g: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bilinear upsampling of g coarse samples to n pixels along one axis: the lower
+    and upper coarse indices (n,) and the weight of the upper one (n,)."""
+    x = (np.arange(n) + 0.5) * (g - 1) / n
+    i0 = np.minimum(np.floor(x).astype(np.int64), g - 2)
+    return i0, i0 + 1, x - i0
 
 
 CULL_BLOCK = 4  # px: block size of the coarse pre-pass
