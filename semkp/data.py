@@ -249,18 +249,6 @@ def _as_object(obj):
     return obj
 
 
-def _ensure_synthetic(generator_cfg, cache_dir):
-    try:
-        from semkp.synthetic import ensure_synthetic
-    except ImportError:
-        try:
-            from semkp.synthetic.cache import ensure_synthetic
-        except ImportError as e:
-            raise SemkpError(f"the synthetic data set needs semkp.synthetic.ensure_synthetic "
-                             f"({e}); use data=folder data.source.root=ROOT") from None
-    return Path(ensure_synthetic(generator_cfg, cache_dir))
-
-
 class KeypointDataModule(L.LightningDataModule):
     """Train / val / test loaders from config (conf/data/*.yaml).
 
@@ -304,7 +292,9 @@ class KeypointDataModule(L.LightningDataModule):
         kind = self.source.get("kind", "folder")
         if kind == "synthetic":
             cache = Path(str(self.source.get("cache_dir") or "~/.cache/semkp")).expanduser()
-            root = _ensure_synthetic(self.source.get("generator"), cache)
+            from semkp.synthetic import ensure_synthetic
+            root = ensure_synthetic(self.source.get("generator"), cache,
+                                    n_jobs=int(self.source.get("n_jobs", 1)))
             return root / "train", root / "test"
         if kind == "folder":
             root = self.source.get("root")

@@ -28,7 +28,11 @@ class KeypointModule(L.LightningModule):
                  keypoint_names: Sequence[str] = (), image_every_n_epochs: int = 5,
                  pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None):
         super().__init__()
-        self.save_hyperparameters(logger=False, ignore=["net"])
+        # Plain values only: checkpoints load with torch's weights_only=True, which refuses
+        # pickled factories, so the optimiser/scheduler factories stay out of hparams.
+        keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]
+        self.save_hyperparameters(logger=False, ignore=["net", "optimizer", "scheduler"])
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.net = net
         self.names = list(keypoint_names)
         m = len(self.names)
@@ -133,8 +137,8 @@ class KeypointModule(L.LightningModule):
         return None
 
     def configure_optimizers(self):
-        opt = self.hparams.optimizer(params=self.parameters())
-        if self.hparams.scheduler is None:
+        opt = self.optimizer_factory(params=self.parameters())
+        if self.scheduler_factory is None:
             return opt
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.hparams.scheduler(optimizer=opt),
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),
                                                      "interval": "epoch"}}

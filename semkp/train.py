@@ -61,10 +61,10 @@ def train(cfg: DictConfig) -> dict[str, float]:
     output_dir = Path(cfg.paths.output_dir)
     schema = KeypointSchema.from_config(cfg.keypoints)
     net = instantiate(cfg.backbone, out_channels=schema.m)
-    # _partial_: the precompute object goes in as-is (instantiate would turn a dataclass
-    # passed as a kwarg into a config node).
+    # _partial_ here and below: objects go in as-is (instantiate would turn a dataclass
+    # or dict passed as a kwarg into a config node, which checkpoints cannot hold).
     datamodule = instantiate(cfg.data, _partial_=True)(precompute=net.make_precompute())
-    model = instantiate(cfg.model, net=net, meta=checkpoint_meta(cfg))
+    model = instantiate(cfg.model, _partial_=True)(net=net, meta=checkpoint_meta(cfg))
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

@@ -9,6 +9,7 @@ _recursive_: false
 source:
   kind: synthetic
   cache_dir: ${oc.env:SEMKP_CACHE,'~/.cache/semkp'}  # ~ is expanded by semkp.data
+  n_jobs: 2           # scans generated in parallel on first use (results do not depend on it)
 split: ${split}
 aug: ${aug}
 target: ${target}

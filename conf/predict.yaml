@@ -1,0 +1,23 @@
+# python -m semkp.predict ckpt=PATH input=PATH [out=DIR] [device=cuda] [method=refined]
+# Needs only the checkpoint: backbone, keypoint schema and n_points come from its meta.
+defaults:
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoints/last.ckpt)
+input: null             # one scan (.ply / .npz) or a folder of them (or an original-layout ROOT)
+out: null               # null: INPUT_FOLDER/predictions
+device: cpu             # cpu | cuda | cuda:N | auto
+method: argmax          # argmax (the paper) | refined (heat-weighted mean around the peak)
+radius: 0.03            # m, neighbourhood of `refined`
+low_confidence: 0.6     # flag keypoints whose peak heat is below (paper: 0.79 seen, 0.45 poorly seen)
+seed: 0                 # subsampling of scans larger than the model's n_points (as preprocess)
+min_points: null        # refuse smaller scans; null: PointNet++'s first sampling level, else n_points/10
+png: true               # also write the three-view render
+progress: true
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

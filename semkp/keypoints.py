@@ -1,0 +1,73 @@
+"""From predicted heat to keypoints and their confidence (vectorised torch).
+
+    heat (B, n, m) in [0, 1], points (B, n, 3) metres
+      -> keypoints (B, m, 3) metres, confidence (B, m), peak index (B, m)
+
+Two extractions:
+  * `argmax` (the paper, Sec. III-B): keypoint j is the point of highest heat in
+    channel j; it is always a point of the cloud.
+  * `refined`: the heat-weighted mean of the points within `radius` of that peak, so a
+    keypoint is not bound to the one point that happens to be hottest (the heat is
+    smooth over several centimetres while the spacing is ~7 mm, and one noisy point can
+    win the argmax). The mean of points on a curved surface lies slightly inside it.
+
+Confidence is the peak predicted heat of each channel, clamped to [0, 1]: the paper
+reads it as an uncertainty measure (with camera dropout in training the peak of a
+poorly seen keypoint drops from 0.79 to 0.45).
+"""
+from __future__ import annotations
+
+import torch
+
+from semkp.errors import SemkpError
+from semkp.metrics import argmax_keypoints
+
+METHODS = ("argmax", "refined")
+
+#: Default radius of `refined` (metres): a few point spacings (6.6 mm median at 20000
+#: points), well inside the spacing of any two keypoints (>= 0.48 m).
+DEFAULT_RADIUS = 0.03
+
+__all__ = ["METHODS", "DEFAULT_RADIUS", "peak_index", "confidence", "argmax_keypoints",
+           "refined_keypoints", "extract_keypoints"]
+
+
+def peak_index(heat: torch.Tensor) -> torch.Tensor:
+    """heat (B, n, m) -> (B, m) int64, the row of each channel's highest heat."""
+    return heat.argmax(dim=1)
+
+
+def confidence(heat: torch.Tensor) -> torch.Tensor:
+    """heat (B, n, m) -> (B, m): each channel's peak heat, clamped to [0, 1]
+    (an output activation other than sigmoid may leave that range)."""
+    return heat.amax(dim=1).clamp(0.0, 1.0)
+
+
+def refined_keypoints(heat: torch.Tensor, points: torch.Tensor,
+                      radius: float = DEFAULT_RADIUS) -> torch.Tensor:
+    """Heat-weighted mean of the points within `radius` (metres) of each channel's peak.
+
+    heat (B, n, m), points (B, n, 3) -> (B, m, 3). Weights are the heat clamped at 0;
+    the peak itself is always inside its ball, so a channel falls back to the argmax
+    point only when its peak heat is not positive.
+    """
+    peak = argmax_keypoints(heat, points)                                 # (B, m, 3)
+    # (B, n, m) squared distances by explicit differences: cdist's matrix-product path
+    # loses the millimetres that matter here. B*n*m*3 floats: 1.4 MB at 20000 x 6.
+    d2 = (points.unsqueeze(2) - peak.unsqueeze(1)).square().sum(-1)
+    w = heat.clamp_min(0) * (d2 <= radius * radius).to(heat.dtype)
+    total = w.sum(dim=1)                                                  # (B, m)
+    mean = torch.einsum("bnm,bnc->bmc", w, points.to(heat.dtype)) / total.clamp_min(1e-12).unsqueeze(-1)
+    return torch.where((total > 0).unsqueeze(-1), mean.to(points.dtype), peak)
+
+
+def extract_keypoints(heat: torch.Tensor, points: torch.Tensor, method: str = "argmax",
+                      radius: float = DEFAULT_RADIUS) -> torch.Tensor:
+    """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) by `method` (METHODS)."""
+    if method == "argmax":
+        return argmax_keypoints(heat, points)
+    if method == "refined":
+        if not radius > 0:
+            raise SemkpError(f"keypoint radius = {radius}: expected a positive number of metres")
+        return refined_keypoints(heat, points, radius)
+    raise SemkpError(f"keypoint method '{method}': expected one of {', '.join(METHODS)}")
