@@ -9,7 +9,7 @@ ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoi
 input: null             # one scan (.ply / .npz) or a folder of them (or an original-layout ROOT)
 out: null               # null: INPUT_FOLDER/predictions
 device: cpu             # cpu | cuda | cuda:N | auto
-method: argmax          # argmax (the paper) | refined (heat-weighted mean around the peak)
+method: refined         # refined (heat-weighted mean around the peak; measured better) | argmax (the paper)
 radius: 0.03            # m, neighbourhood of `refined`
 low_confidence: 0.6     # flag keypoints whose peak heat is below (paper: 0.79 seen, 0.45 poorly seen)
 seed: 0                 # subsampling of scans larger than the model's n_points (as preprocess)

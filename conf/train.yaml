@@ -23,4 +23,5 @@ tags: [dev]
 seed: 42
 train: true
 test: true            # evaluate the test cohort with the best checkpoint after fit
+torch_threads: auto  # auto: the cores left beside the DataLoader workers (at least 1)
 ckpt_path: null       # resume: a checkpoint path, or "last" for this run dir's last.ckpt

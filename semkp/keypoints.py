@@ -11,6 +11,12 @@ Two extractions:
     smooth over several centimetres while the spacing is ~7 mm, and one noisy point can
     win the argmax). The mean of points on a curved surface lies slightly inside it.
 
+Measured (semkp.evaluate; PointNet++ width 0.5 trained 60 epochs on 43 synthetic scans of
+4096 points, no augmentation, 6.1 cm test RMSE): refined at 3 cm gives RMSE 5.99 vs
+6.10 cm on the 16 test scans (96 keypoints; 44 better, 32 worse; Wilcoxon p = 0.045)
+and 6.24 vs 6.40 cm on the 5 validation scans; 2 cm: 6.06 / 6.26; 5 cm: 5.97 / 6.02.
+So `refined` (3 cm) is the default of predict and evaluate; evaluate always reports both.
+
 Confidence is the peak predicted heat of each channel, clamped to [0, 1]: the paper
 reads it as an uncertainty measure (with camera dropout in training the peak of a
 poorly seen keypoint drops from 0.79 to 0.45).

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import pickle
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -53,18 +55,25 @@ SCAN_SUFFIXES = (".ply", ".npz")
 
 
 # ----------------------------------------------------------------------------- model
-def read_checkpoint(path: str | Path) -> dict:
+def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
     """The checkpoint's dict, checked to be a semkp one (SemkpError naming the file).
 
-    torch.load with weights_only=False: the hyper-parameters hold the optimiser factory
-    (a functools.partial), which the safe unpickler refuses. Load only checkpoints you
-    trust, as with any pickle.
+    torch.load with weights_only=True: semkp checkpoints hold plain values only (tensors,
+    numbers, strings, dicts), so nothing in the file can run code while it loads.
     """
     path = Path(path).expanduser()
     if not path.is_file():
         raise SemkpError("checkpoint not found", path)
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:
+        text = str(e)
+        if "can still be loaded" not in text:  # not a torch file at all
+            raise SemkpError("not a readable PyTorch checkpoint", path) from None
+        found = re.search(r"GLOBAL (\S+) was not an allowed global", text)
+        what = f" ({found.group(1)})" if found else ""
+        raise SemkpError(f"checkpoint holds a pickled object{what} that safe loading "
+                         "(weights_only) refuses: not a checkpoint of semkp.train", path) from None
     except Exception as e:  # not a zip / pickle, truncated, a class that no longer exists
         raise SemkpError(f"not a readable PyTorch checkpoint ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
@@ -97,7 +106,7 @@ class Predictor:
     path: Path | None = None
 
     @torch.inference_mode()
-    def predict(self, points: np.ndarray, method: str = "argmax",
+    def predict(self, points: np.ndarray, method: str = "refined",
                 radius: float = DEFAULT_RADIUS) -> dict:
         """points (n, 3) -> dict: heat (n, m), keypoints (m, 3), confidence (m,), peak (m,)."""
         x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
@@ -132,7 +141,7 @@ def load_model(ckpt_path: str | Path, device: str = "cpu",
 
     path = Path(ckpt_path).expanduser()
     dev = resolve_device(device)
-    ckpt = read_checkpoint(path)
+    ckpt = read_checkpoint(path, map_location=dev)  # straight onto the GPU with device=cuda
     meta = ckpt["hyper_parameters"]["meta"]
     try:
         schema = KeypointSchema.from_config(meta["keypoints"])
@@ -290,7 +299,7 @@ def write_prediction(out_dir: Path, p: ScanPrediction, schema: KeypointSchema, i
     return paths if png else paths[:3]
 
 
-def predict_scan(predictor: Predictor, path: Path, method: str = "argmax",
+def predict_scan(predictor: Predictor, path: Path, method: str = "refined",
                  radius: float = DEFAULT_RADIUS, seed: int = 0) -> ScanPrediction:
     """Read one scan, pick its input rows and predict (SemkpError on bad input)."""
     points, _ = read_points(path)
@@ -324,7 +333,7 @@ def default_out_dir(inp: Path) -> Path:
 
 
 def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = None,
-                 device: str = "cpu", method: str = "argmax", radius: float = DEFAULT_RADIUS,
+                 device: str = "cpu", method: str = "refined", radius: float = DEFAULT_RADIUS,
                  low_confidence: float = DEFAULT_LOW_CONFIDENCE, seed: int = 0,
                  min_points: int | None = None, png: bool = True, progress: bool = True,
                  log=print) -> PredictSummary:

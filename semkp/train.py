@@ -7,10 +7,12 @@ the metrics; the CLI prints the run directory at the end.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 
 import lightning as L
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -54,9 +56,24 @@ def checkpoint_meta(cfg: DictConfig) -> dict:
     }
 
 
+def set_torch_threads(cfg: DictConfig) -> int:
+    """torch's intra-op threads in this process. `torch_threads: auto` leaves the cores
+    the DataLoader workers need: on this 2-core machine two torch threads beside two
+    busy workers spin-wait on each other and a PointNet++ step took 4.3 s instead of
+    0.53 s with one thread (measured, batch 4, 8192 points)."""
+    want = cfg.get("torch_threads", "auto")
+    if want in (None, "auto"):
+        devices = cfg.trainer.get("devices", 1)
+        per_proc = (os.cpu_count() or 1) // (devices if isinstance(devices, int) and devices > 0 else 1)
+        want = max(1, per_proc - int(OmegaConf.select(cfg, "data.num_workers", default=0) or 0))
+    torch.set_num_threads(int(want))
+    return int(want)
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit and test as configured; returns {metric name: value} (train/val/test)."""
     L.seed_everything(cfg.seed, workers=True)
+    set_torch_threads(cfg)
     keep_freed_memory()  # activations reuse freed pages instead of faulting in fresh ones
     output_dir = Path(cfg.paths.output_dir)
     schema = KeypointSchema.from_config(cfg.keypoints)

@@ -1,7 +1,16 @@
 """Pictures a person would rather look at than read: heat maps on scans.
 
 Matplotlib with the Agg backend (no screen needed). Views use the rig frame:
-side view = y (along the animal, head at -y) against z (up); top view = y against x.
+side view = y (along the animal, head at -y) against z (up); top view = y against x;
+front view (RIG_VIEWS only) = x against z.
+
+Shared helpers (predict, evaluate, report; synthesize and train can move onto them):
+  keypoint_palette, heat_colors     one colour per keypoint, blended from grey by heat
+  draw_views, prediction_figure     the three fixed rig views, manual vs predicted
+  error_confidence_figure           keypoint error against confidence
+  figure_png, save_figure           PNG bytes / atomic PNG file
+  write_colored_ply, marker_points  coloured binary PLY with keypoint markers
+  add_tensorboard_cloud             3-D cloud in TensorBoard's mesh plugin
 """
 from __future__ import annotations
 
@@ -89,7 +98,7 @@ def _thin(n: int, max_points: int) -> np.ndarray:
 
 
 def draw_views(axes, points: np.ndarray, colors: np.ndarray, markers=(), names=None,
-               max_points: int = 20000, point_size: float = 1.0) -> None:
+               max_points: int = 20000, point_size: float | None = None) -> None:
     """Draw a cloud in the fixed rig views (RIG_VIEWS) on 3 matplotlib axes.
 
     points (n, 3) m, colors (n, 3|4). markers: iterable of (keypoints (m, 3), style dict
@@ -97,6 +106,8 @@ def draw_views(axes, points: np.ndarray, colors: np.ndarray, markers=(), names=N
     """
     sel = _thin(len(points), max_points)
     p, c = np.asarray(points)[sel], np.asarray(colors)[sel]
+    if point_size is None:  # sparse clouds get bigger dots, dense ones stay readable
+        point_size = float(np.clip(8000.0 / max(len(p), 1), 0.5, 4.0))
     for ax, (title, a, b, d, sign) in zip(axes, RIG_VIEWS):
         order = np.argsort(sign * p[:, d], kind="stable")
         ax.scatter(p[order, a], p[order, b], c=c[order], s=point_size, linewidths=0,
@@ -116,7 +127,7 @@ def draw_views(axes, points: np.ndarray, colors: np.ndarray, markers=(), names=N
         ax.grid(alpha=0.3)
 
 
-PREDICTED_STYLE = dict(marker="o", facecolors="none", edgecolors="k", s=55, linewidths=1.2)
+PREDICTED_STYLE = dict(marker="o", facecolors="none", edgecolors="k", s=70, linewidths=2.0)
 MANUAL_STYLE = dict(marker="x", c="k", s=45, linewidths=1.5)
 
 
@@ -139,10 +150,10 @@ def prediction_figure(points: np.ndarray, heat: np.ndarray, predicted: np.ndarra
     palette = keypoint_palette(m)
     labels = list(names) if confidence is None else [
         f"{n} {c:.2f}" for n, c in zip(names, np.asarray(confidence).tolist())]
-    markers = [(predicted, PREDICTED_STYLE, "predicted")]
+    markers = [(predicted, {**PREDICTED_STYLE, "edgecolors": palette}, "predicted")]
     extra = [("predicted", "o")]
     if manual is not None:
-        markers.append((manual, MANUAL_STYLE, "manual"))
+        markers.append((manual, {**MANUAL_STYLE, "c": palette}, "manual"))
         extra.append(("manual", "x"))
     fig, axes = plt.subplots(1, 3, figsize=(15, 5.0), gridspec_kw=dict(width_ratios=[1.8, 1.8, 1]))
     draw_views(axes, points, heat_colors(heat, palette), markers, labels, max_points)
@@ -164,7 +175,7 @@ def error_confidence_figure(confidence: np.ndarray, error_cm: np.ndarray, names,
                    label=str(name), alpha=0.8, linewidths=0)
     ax.set_yscale("log")
     ax.set_xlabel("confidence (peak predicted heat)")
-    ax.set_ylabel("keypoint error [cm] (log)")
+    ax.set_ylabel("keypoint error [cm] (log; 0 drawn at 0.05)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     ax.set_title(title, fontsize=9)
@@ -217,3 +228,16 @@ def marker_points(centres: np.ndarray, radius: float = 0.012, k: int = 42) -> np
     theta = np.pi * (1 + 5 ** 0.5) * i
     sphere = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
     return (np.asarray(centres)[:, None, :] + radius * sphere[None]).reshape(-1, 3)
+
+
+def add_tensorboard_cloud(writer, tag: str, points: np.ndarray, heat: np.ndarray,
+                          step: int = 0, max_points: int = 20000) -> None:
+    """Log a cloud coloured by heat (heat_colors) to TensorBoard's mesh plugin (3-D,
+    rotatable in the MESHES tab; works with tensorboard 2.22). writer: a
+    torch.utils.tensorboard SummaryWriter (a Lightning TensorBoardLogger's `.experiment`).
+    points (n, 3) m, heat (n, m)."""
+    import torch
+    sel = _thin(len(points), max_points)
+    rgb = np.clip(np.round(heat_colors(np.asarray(heat)[sel]) * 255), 0, 255).astype(np.uint8)
+    writer.add_mesh(tag, vertices=torch.as_tensor(np.asarray(points)[sel], dtype=torch.float32)[None],
+                    colors=torch.from_numpy(rgb)[None], global_step=step)

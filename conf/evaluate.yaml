@@ -1,0 +1,32 @@
+# python -m semkp.evaluate ckpt=PATH [data=synthetic|folder data.source.root=ROOT] [subset=test]
+#                         [input=DIR (a folder of npz instead of data)] [method=refined]
+# The model, its keypoint schema and its target come from the checkpoint; keypoints,
+# target, split and aug below only resolve conf/data/*'s interpolations (aug is unused:
+# evaluation never augments).
+defaults:
+  - keypoints: cattle
+  - target: reference
+  - data: synthetic
+  - split: full
+  - aug: none
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+ckpt: null              # a checkpoint written by semkp.train
+input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.npz); null: data's subset
+subset: test            # test | val | train (of the DataModule; never augmented)
+out: null               # null: RUN/evaluation next to RUN/checkpoints/
+device: cpu             # cpu | cuda | cuda:N | auto
+method: refined         # extraction of the main table and pictures (both are always measured)
+radius: 0.03            # m, neighbourhood of `refined`
+pck_cm: [2, 5, 10]
+n_render: 2             # renders of the best and of the worst scans
+seed: 0                 # subsampling of scans larger than the model's n_points (as predict)
+min_points: null        # as predict
+progress: true
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

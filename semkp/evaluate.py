@@ -1,0 +1,302 @@
+"""`python -m semkp.evaluate ckpt=PATH [data=synthetic|folder ...] [input=DIR]`: how good
+is a trained model, and does its confidence say when it is wrong.
+
+Scans: the DataModule's `subset` (test by default: the test cohort of conf/data/*,
+built with the checkpoint's keypoint schema and target), or every npz of `input=DIR`
+(DIR/preprocessed_data/*.npz or DIR/*.npz). Each scan goes through the model as in
+`semkp.predict` (subsampled to the model's n_points if larger). Manual keypoints are
+the scan's keypoint vertices, as in training's `test/kp_rmse`.
+
+Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
+  RMSE_j  = sqrt(mean over scans of e_sj^2);  RMSE = sqrt(mean over scans and keypoints)
+  PCK@r   = share of (scan, keypoint) pairs with e <= r, for r in pck_cm (2, 5, 10 cm)
+  heat MSE = mean over scans of the scan's mean over points and keypoints of
+             (predicted - target heat)^2 (the training loss, per scan)
+  uncertainty: Spearman rank correlation between confidence (peak predicted heat) and
+             error over all (scan, keypoint) pairs; negative = confidence is informative.
+Both keypoint extractions (argmax, refined) are measured on every run; `method` picks
+the one the main table, the per-scan ranking and the pictures use.
+
+Written to `out` (default: RUN/evaluation for RUN/checkpoints/X.ckpt): metrics.json,
+metrics.md (also printed), per_scan.csv, error_vs_confidence.png and three-view renders
+of the best and worst scans (best_K_NAME.png, worst_K_NAME.png; manual vs predicted).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from semkp import io
+from semkp.errors import SemkpError
+from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints
+from semkp.predict import Predictor, input_rows, load_model
+
+DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
+
+
+# ----------------------------------------------------------------------------- numbers
+@torch.inference_mode()
+def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
+                 keypoints: torch.Tensor, radius: float = DEFAULT_RADIUS) -> dict:
+    """One scan's raw numbers. heat, target (n, m); points (n, 3) m; keypoints (m, 3) m.
+
+    Returns errors {method: (m,) cm} and predicted {method: (m, 3) m} for every method,
+    confidence (m,) and heat_mse (the scan's mean squared heat error).
+    """
+    h, p = heat[None].float(), points[None].float()
+    out = {"errors": {}, "predicted": {}}
+    for method in METHODS:
+        kp = extract_keypoints(h, p, method, radius)[0]
+        out["predicted"][method] = kp.cpu().numpy()
+        out["errors"][method] = ((kp - keypoints.float()).norm(dim=-1).double() * 100.0).cpu().numpy()
+    out["confidence"] = confidence(h)[0].double().cpu().numpy()
+    out["heat_mse"] = float((heat.double() - target.double()).square().mean())
+    return out
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(rho, p-value) of scipy.stats.spearmanr; (nan, nan) when undefined (constant or
+    fewer than 3 values)."""
+    from scipy.stats import spearmanr
+    x, y = np.ravel(x), np.ravel(y)
+    if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan, math.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = spearmanr(x, y)
+    return float(r.statistic if hasattr(r, "statistic") else r[0]), float(r.pvalue)
+
+
+def summarize(errors_cm: np.ndarray, conf: np.ndarray, heat_mse: np.ndarray,
+              names: Sequence[str], pck_cm: Sequence[float] = DEFAULT_PCK_CM) -> dict:
+    """errors_cm, conf (S, m); heat_mse (S,) -> the numbers of the module docstring:
+    {overall: {rmse_cm, pck<r>, heat_mse, mean_confidence}, per_keypoint: {name: {...}},
+    uncertainty: {spearman_rho, p_value, pairs, per_keypoint: {name: rho}}}."""
+    e = np.asarray(errors_cm, dtype=np.float64)
+    c = np.asarray(conf, dtype=np.float64)
+    pck = lambda a, r: float((a <= r).mean()) if a.size else math.nan
+    key = lambda r: f"pck{float(r):g}"
+    overall = {"rmse_cm": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan}
+    overall.update({key(r): pck(e, r) for r in pck_cm})
+    overall["heat_mse"] = float(np.mean(heat_mse)) if len(heat_mse) else math.nan
+    overall["mean_confidence"] = float(c.mean()) if c.size else math.nan
+    per_kp = {}
+    for j, name in enumerate(names):
+        d = {"rmse_cm": float(np.sqrt(np.mean(e[:, j] ** 2))) if e.size else math.nan}
+        d.update({key(r): pck(e[:, j], r) for r in pck_cm})
+        d["mean_confidence"] = float(c[:, j].mean()) if c.size else math.nan
+        per_kp[name] = d
+    rho, p = spearman(c, e)
+    unc = {"spearman_rho": rho, "p_value": p, "pairs": int(e.size),
+           "per_keypoint": {n: spearman(c[:, j], e[:, j])[0] for j, n in enumerate(names)}}
+    return {"overall": overall, "per_keypoint": per_kp, "uncertainty": unc}
+
+
+def markdown(summary: dict, extraction: dict, method: str, pck_cm: Sequence[float],
+             n_scans: int, title: str) -> str:
+    """The markdown report: per-keypoint table, extraction comparison, uncertainty."""
+    f = lambda v, d=2: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
+    pk = [f"pck{float(r):g}" for r in pck_cm]
+    head = ["keypoint", "RMSE [cm]", *[f"PCK@{float(r):g} cm" for r in pck_cm], "mean confidence"]
+    rows = [[n, f(d["rmse_cm"]), *[f(d[k], 3) for k in pk], f(d["mean_confidence"], 3)]
+            for n, d in summary["per_keypoint"].items()]
+    o = summary["overall"]
+    rows.append(["**all**", f(o["rmse_cm"]), *[f(o[k], 3) for k in pk], f(o["mean_confidence"], 3)])
+    line = lambda r: "| " + " | ".join(str(v) for v in r) + " |"
+    out = [f"# {title}", "", f"{n_scans} scans, keypoints by `{method}`; heat-map MSE "
+           f"{f(o['heat_mse'], 5)}.", "", line(head), "|" + "---|" * len(head), *map(line, rows), ""]
+    out += ["## Keypoint extraction", "", line(["method", "RMSE [cm]", *head[2:-1]]),
+            "|" + "---|" * (len(pk) + 2)]
+    for name, d in extraction.items():
+        out.append(line([name, f(d["rmse_cm"]), *[f(d[k], 3) for k in pk]]))
+    u = summary["uncertainty"]
+    out += ["", "## Uncertainty", "",
+            f"Spearman rank correlation between confidence and error over {u['pairs']} "
+            f"keypoints: rho = {f(u['spearman_rho'], 3)} (p = {f(u['p_value'], 4)}); negative "
+            "means a lower peak heat goes with a larger error. Per keypoint: "
+            + ", ".join(f"{n} {f(r, 2)}" for n, r in u["per_keypoint"].items()) + ".", ""]
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- data
+def _scans_from_config(cfg, predictor: Predictor, subset: str):
+    """The ScanDataset of `subset` from the configured DataModule, built with the
+    checkpoint's schema and target (not the config's)."""
+    from hydra.utils import instantiate
+    dm = instantiate(cfg.data, _partial_=True)(
+        target=predictor.meta.get("target") or {}, keypoints=predictor.meta["keypoints"],
+        precompute=None)
+    dm.setup("test")
+    if subset not in dm.datasets:
+        raise SemkpError(f"subset={subset}: expected train, val or test")
+    return dm.datasets[subset]
+
+
+def _scans_from_folder(folder, predictor: Predictor):
+    from semkp.data import ScanDataset, check_keypoint_count, find_scans
+    files = find_scans(folder)
+    check_keypoint_count(files, predictor.schema.m)
+    return ScanDataset(files, target=predictor.meta.get("target") or {}, schema=predictor.schema)
+
+
+def _json_safe(obj):
+    """NaN (an undefined correlation, an empty PCK) -> null, so the file is strict JSON."""
+    if isinstance(obj, float):
+        return None if math.isnan(obj) else obj
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def default_out_dir(ckpt: Path) -> Path:
+    ckpt = Path(ckpt).expanduser()
+    run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+    return run / "evaluation"
+
+
+# ----------------------------------------------------------------------------- run
+def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, method: str = "refined",
+                     radius: float = DEFAULT_RADIUS, pck_cm: Sequence[float] = DEFAULT_PCK_CM,
+                     n_render: int = 2, seed: int = 0, progress: bool = True,
+                     title: str = "evaluation", log=print) -> dict:
+    """Evaluate every scan of `dataset` (a semkp.data.ScanDataset without augmentation)
+    and write the outputs of the module docstring; returns metrics.json's dict."""
+    from tqdm import tqdm
+    from semkp import viz
+    if method not in METHODS:
+        raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
+    names = list(predictor.schema.names)
+    dev = predictor.device
+    rows, failed = [], []
+    for i in tqdm(range(len(dataset)), desc="evaluate", unit="scan", file=sys.stderr,
+                  disable=not progress):
+        path = dataset.files[i]
+        try:
+            item = dataset[i]
+            sel = input_rows(item["points"].shape[0], item["name"], predictor.n_points,
+                             predictor.min_points, seed, path)
+        except SemkpError as e:
+            failed.append(str(e))
+            log(f"FAILED {e if e.path else f'{path}: {e}'}")
+            continue
+        pts = torch.from_numpy(item["points"][sel]).to(dev)
+        with torch.inference_mode():
+            heat = predictor.net(pts[None], None)[0]
+        r = scan_metrics(heat, pts, torch.from_numpy(item["target"][sel]).to(dev),
+                         torch.from_numpy(item["keypoints"]).to(dev), radius)
+        r["name"], r["index"] = item["name"], i
+        rows.append(r)
+    if not rows:
+        raise SemkpError(f"no scan could be evaluated ({len(failed)} failed)")
+    conf = np.stack([r["confidence"] for r in rows])
+    mse = np.array([r["heat_mse"] for r in rows])
+    errs = {m_: np.stack([r["errors"][m_] for r in rows]) for m_ in METHODS}
+    summary = summarize(errs[method], conf, mse, names, pck_cm)
+    extraction = {m_: summarize(errs[m_], conf, mse, names, pck_cm)["overall"] for m_ in METHODS}
+    per_scan_rmse = np.sqrt(np.mean(errs[method] ** 2, axis=1))
+    order = np.argsort(per_scan_rmse, kind="stable")
+    k = max(0, min(int(n_render), len(rows)))
+    best, worst = order[:k].tolist(), order[::-1][:k].tolist()
+    result = {
+        "checkpoint": str(predictor.path), "title": title, "n_scans": len(rows),
+        "failed": failed, "method": method, "radius_m": float(radius),
+        "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
+        "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
+    }
+    md = markdown(summary, extraction, method, pck_cm, len(rows), title)
+
+    # Pictures first (in memory), then every file; each file is atomic.
+    pictures = {"error_vs_confidence.png": viz.figure_png(viz.error_confidence_figure(
+        conf, errs[method], names,
+        f"{title}: Spearman rho = {summary['uncertainty']['spearman_rho']:.3f} "
+        f"({len(rows)} scans x {len(names)} keypoints)"))}
+    for tag, picks in (("best", best), ("worst", worst)):
+        for rank, i in enumerate(picks, 1):
+            r = rows[i]
+            item = dataset[r["index"]]
+            sel = input_rows(item["points"].shape[0], item["name"], predictor.n_points,
+                             predictor.min_points, seed)
+            pts = item["points"][sel]
+            with torch.inference_mode():
+                heat = predictor.net(torch.from_numpy(pts)[None].to(dev), None)[0].float().cpu().numpy()
+            fig = viz.prediction_figure(
+                pts, heat, r["predicted"][method], names, manual=item["keypoints"],
+                confidence=r["confidence"],
+                title=f"{tag} {rank}: {r['name']}, RMSE {per_scan_rmse[i]:.1f} cm "
+                      f"(circles: predicted by {method}, crosses: manual)")
+            pictures[f"{tag}_{rank}_{r['name']}.png"] = viz.figure_png(fig)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with io.atomic_path(out_dir / "metrics.json") as t:
+        t.write_text(json.dumps(_json_safe(result), indent=2, allow_nan=False) + "\n")
+    with io.atomic_path(out_dir / "metrics.md") as t:
+        t.write_text(md)
+    header = ["scan", "heat_mse", "rmse_cm"] + [f"{m_}_err_cm_{n}" for m_ in METHODS for n in names] \
+        + [f"confidence_{n}" for n in names]
+    lines = [",".join(header)]
+    for i, r in enumerate(rows):
+        vals = [r["name"], f"{r['heat_mse']:.6g}", f"{per_scan_rmse[i]:.4f}"]
+        vals += [f"{v:.4f}" for m_ in METHODS for v in r["errors"][m_]]
+        vals += [f"{v:.4f}" for v in r["confidence"]]
+        lines.append(",".join(vals))
+    with io.atomic_path(out_dir / "per_scan.csv") as t:
+        t.write_text("\n".join(lines) + "\n")
+    for name, data in pictures.items():
+        with io.atomic_path(out_dir / name) as t:
+            t.write_bytes(data)
+    result["markdown"] = md
+    return result
+
+
+def evaluate(cfg) -> dict:
+    """Load the checkpoint, gather the scans (config or `input`), evaluate; see
+    `evaluate_dataset`. Raises SemkpError on bad input."""
+    if cfg.get("ckpt") in (None, "", "???"):
+        raise SemkpError("evaluate needs ckpt=PATH (a checkpoint written by semkp.train)")
+    method, radius = str(cfg.method), float(cfg.radius)
+    if method not in METHODS:
+        raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
+    if not radius > 0:
+        raise SemkpError(f"radius={radius}: expected a positive number of metres")
+    predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"))
+    if cfg.get("input") not in (None, ""):
+        dataset, what = _scans_from_folder(cfg.input, predictor), str(cfg.input)
+    else:
+        subset = str(cfg.subset)
+        dataset = _scans_from_config(cfg, predictor, subset)
+        what = f"{cfg.data.source.kind} data, {subset} set"
+    out = Path(cfg.out).expanduser() if cfg.get("out") not in (None, "") else default_out_dir(predictor.path)
+    return evaluate_dataset(predictor, dataset, out, method=method, radius=radius,
+                            pck_cm=tuple(float(r) for r in cfg.pck_cm),
+                            n_render=int(cfg.n_render), seed=int(cfg.seed),
+                            progress=bool(cfg.progress),
+                            title=f"{Path(str(cfg.ckpt)).name} on {what}",
+                            log=lambda s: print(s, file=sys.stderr)) | {"out": str(out)}
+
+
+def main(cfg) -> int:
+    """Hydra entry point body; returns the exit status."""
+    t0 = time.perf_counter()
+    try:
+        result = evaluate(cfg)
+    except SemkpError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(result["markdown"])
+    print(f"evaluate: {result['n_scans']} scans, {len(result['failed'])} failed, "
+          f"{time.perf_counter() - t0:.1f} s; results in {result['out']}")
+    return 1 if result["failed"] else 0
+
+
+if __name__ == "__main__":
+    from semkp.cli import hydra_entry
+    hydra_entry("evaluate", main)
