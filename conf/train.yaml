@@ -13,6 +13,8 @@ defaults:
   - callbacks: default
   - logger: tensorboard
   - trainer: cpu
+  - preset: cpu             # cpu (make train) | paper (GPU): sizes, optimiser, epochs
+  - optional preset_backbone: ${preset}_${backbone}
   - paths: default
   - hydra: default
   - experiment: null

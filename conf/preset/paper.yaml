@@ -1,0 +1,10 @@
+# @package _global_
+# The paper's setting (GPU machines): every point, batch 1, SGD lr 0.01 momentum 0.9,
+# full-size backbones; pick the epochs with trainer.max_epochs (50 or 150).
+defaults:
+  - override /optim: sgd
+data:
+  batch_size: 1
+  train_points: 20000
+trainer:
+  max_epochs: 50
