@@ -291,7 +291,7 @@ class KeypointDataModule(L.LightningDataModule):
         """(training cohort folder, test cohort folder or None for a random split)."""
         kind = self.source.get("kind", "folder")
         if kind == "synthetic":
-            cache = Path(str(self.source.get("cache_dir") or "~/.cache/semkp")).expanduser()
+            cache = self.source.get("cache_dir")  # None: semkp.synthetic's default folder
             from semkp.synthetic import ensure_synthetic
             root = ensure_synthetic(self.source.get("generator"), cache,
                                     n_jobs=int(self.source.get("n_jobs", 1)))

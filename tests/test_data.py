@@ -288,11 +288,14 @@ def test_split_configs(tmp_path, split, n):
     assert cfg.split.n_train == n and cfg.split.val_fraction == 0.1 and cfg.split.seed == 0
 
 
-def test_synthetic_config_composes(tmp_path, monkeypatch):
-    monkeypatch.setenv("SEMKP_CACHE", str(tmp_path / "cache"))
+def test_synthetic_config_composes_and_shares_the_synthesize_cache(tmp_path, monkeypatch):
+    from semkp.synthetic.cache import default_cache_dir
     cfg = _compose(tmp_path, ["data=synthetic", "synthetic@data.source.generator=tiny"])
     assert cfg.data.source.kind == "synthetic"
-    assert cfg.data.source.cache_dir == str(tmp_path / "cache")
+    assert cfg.data.source.cache_dir is None  # semkp.synthetic's default, as synthesize uses
     assert cfg.data.source.generator.n_points == 2048
+    monkeypatch.setenv("SEMKP_CACHE", str(tmp_path / "cache"))
+    assert default_cache_dir() == tmp_path / "cache"
     monkeypatch.delenv("SEMKP_CACHE")
-    assert _compose(tmp_path, ["data=synthetic"]).data.source.cache_dir == "~/.cache/semkp"
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    assert default_cache_dir() == Path.home() / ".cache" / "semkp" / "synthetic"

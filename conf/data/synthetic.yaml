@@ -8,7 +8,7 @@ _target_: semkp.data.KeypointDataModule
 _recursive_: false
 source:
   kind: synthetic
-  cache_dir: ${oc.env:SEMKP_CACHE,'~/.cache/semkp'}  # ~ is expanded by semkp.data
+  cache_dir: null     # null: $SEMKP_CACHE, else ~/.cache/semkp/synthetic (as semkp.synthesize)
   n_jobs: 2           # scans generated in parallel on first use (results do not depend on it)
 split: ${split}
 aug: ${aug}
