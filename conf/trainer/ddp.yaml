@@ -5,5 +5,5 @@ strategy: ddp
 accelerator: auto
 devices: 2
 num_nodes: 1
-sync_batchnorm: true
+sync_batchnorm: false    # true on GPUs (torch supports SyncBatchNorm only there)
 use_distributed_sampler: true
