@@ -30,7 +30,7 @@ sys.path.insert(0, str(REPO))
 
 from semkp.synthetic import cohort_calibration, generate_dataset, load_preset, synthesize_scan  # noqa: E402
 from semkp.synthetic.realism import scan_stats, summarize  # noqa: E402
-from semkp.synthetic.render import render_scan  # noqa: E402
+from semkp.viz import render_scan  # noqa: E402
 
 
 def time_one_scan(g, n: int) -> tuple[list[float], list[float]]:

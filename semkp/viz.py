@@ -241,3 +241,39 @@ def add_tensorboard_cloud(writer, tag: str, points: np.ndarray, heat: np.ndarray
     rgb = np.clip(np.round(heat_colors(np.asarray(heat)[sel]) * 255), 0, 255).astype(np.uint8)
     writer.add_mesh(tag, vertices=torch.as_tensor(np.asarray(points)[sel], dtype=torch.float32)[None],
                     colors=torch.from_numpy(rgb)[None], global_step=step)
+
+
+#: Short keypoint labels of the cattle schema, for the dense scan renders.
+KEYPOINT_SHORT = ("RR", "RF", "hip", "neck", "LF", "LR")
+
+
+def scan_figure(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray | None = None,
+                title: str = "", names=KEYPOINT_SHORT, max_points: int = 20000):
+    """Three rig views of a scan coloured by camera id (tab20), keypoints as labelled
+    crosses: what `semkp.synthesize render=true` writes. points (n,3) m, camera (n,),
+    keypoints (m,3) m."""
+    camera = np.asarray(camera)
+    cmap = plt.get_cmap("tab20", 20)
+    markers = [] if keypoints is None else [(keypoints, MANUAL_STYLE, "keypoints")]
+    labels = None if keypoints is None else [
+        names[k] if k < len(names) else str(k) for k in range(len(keypoints))]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2), gridspec_kw=dict(width_ratios=[1.8, 1.8, 1]))
+    draw_views(axes, points, cmap(camera % 20), markers, labels, max_points, point_size=0.4)
+    handles = [plt.Line2D([], [], ls="", marker="o", color=cmap(c % 20), label=str(c))
+               for c in np.unique(camera)]
+    fig.legend(handles=handles, loc="lower center", ncol=max(len(handles), 1), fontsize=7,
+               title="camera", title_fontsize=7, frameon=False)
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig
+
+
+def render_scan(path, points: np.ndarray, camera: np.ndarray,
+                keypoints: np.ndarray | None = None, title: str = "",
+                max_points: int = 20000) -> None:
+    """Write scan_figure(...) to `path` as PNG, atomically and byte-reproducibly (no
+    software/date metadata, fixed-stride thinning)."""
+    from semkp.io import atomic_path
+    png = figure_png(scan_figure(points, camera, keypoints, title, max_points=max_points))
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(png)

@@ -127,7 +127,7 @@ def write_scan(root: Path, scan: SyntheticScan, render: bool = False) -> None:
     io.write_ply(root / io.CLOUDS / f"{scan.name}.ply", scan.points, camera=scan.camera)
     io.write_annotations(root / io.ANNOTATIONS / f"{scan.name}.csv", scan.keypoints)
     if render:
-        from semkp.synthetic.render import render_scan
+        from semkp.viz import render_scan
         render_scan(root / "renders" / f"{scan.name}.png", scan.points, scan.camera,
                     scan.keypoints, title=scan.name)
 
