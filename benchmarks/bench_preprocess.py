@@ -22,8 +22,8 @@ from semkp.preprocess import preprocess_folder, preprocess_scan  # noqa: E402
 
 
 def cattle_like_cloud(n: int, seed: int) -> np.ndarray:
-    """A closed ellipsoid body 1.6 x 0.7 x 0.6 m with 4 leg stubs: a stand-in with the
-    spacing of a real 20000-point scan (the synthetic generator may replace it)."""
+    """A closed ellipsoid 0.7 x 1.6 x 0.6 m (normalised Gaussian directions, so denser at
+    the ends): a stand-in of about the spacing of a real 20000-point scan."""
     rng = np.random.default_rng(seed)
     p = rng.normal(size=(n, 3))
     p /= np.linalg.norm(p, axis=1, keepdims=True)
