@@ -26,7 +26,8 @@ class KeypointModule(L.LightningModule):
 
     def __init__(self, net: nn.Module, optimizer: Callable, scheduler: Callable | None = None,
                  keypoint_names: Sequence[str] = (), image_every_n_epochs: int = 5,
-                 pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None):
+                 pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None,
+                 log_cloud: bool = True):
         super().__init__()
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
@@ -120,12 +121,15 @@ class KeypointModule(L.LightningModule):
         if (tb is None or not every or self._image_batch is None or self.trainer.sanity_checking
                 or (self.current_epoch % every and not last)):
             return
-        from semkp.viz import heat_figure
+        from semkp.viz import add_tensorboard_cloud, heat_figure
         batch, heat = self._image_batch
-        fig = heat_figure(batch["points"][0].cpu().numpy(), batch["target"][0].cpu().numpy(),
-                          heat[0].float().cpu().numpy(), batch["keypoints"][0].cpu().numpy(),
+        points, pred = batch["points"][0].cpu().numpy(), heat[0].float().cpu().numpy()
+        fig = heat_figure(points, batch["target"][0].cpu().numpy(), pred,
+                          batch["keypoints"][0].cpu().numpy(),
                           title=f"{batch['name'][0]}, epoch {self.current_epoch}")
         tb.add_figure("val/heat", fig, self.current_epoch)
+        if self.hparams.log_cloud:  # rotatable 3-D view in TensorBoard's MESHES tab
+            add_tensorboard_cloud(tb, "val/heat_cloud", points, pred, self.current_epoch)
         self._image_batch = None
 
     def _tensorboard(self):

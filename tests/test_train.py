@@ -67,6 +67,7 @@ def test_two_epochs_write_curves_checkpoints_and_config(tmp_path, cache_dir):
     tags = acc.Tags()
     assert {"train/loss", "val/loss", "val/kp_rmse", "val/kp_rmse_best"} <= set(tags["scalars"])
     assert "val/heat" in tags["images"]
+    assert any(t.startswith("val/heat_cloud") for t in tags["tensors"]), tags["tensors"]
     assert len(acc.Scalars("val/loss")) == 2  # one per epoch
     csv = (tmp_path / "csv" / "metrics.csv").read_text()
     assert "val/kp_rmse" in csv.splitlines()[0]

@@ -3,4 +3,5 @@ optimizer: ${optim.optimizer}
 scheduler: ${optim.scheduler}
 keypoint_names: ${keypoints.names}
 image_every_n_epochs: 5     # TensorBoard picture of predicted vs target heat
+log_cloud: true             # ... and the cloud coloured by predicted heat (MESHES tab)
 pck_cm: [5.0, 10.0]
