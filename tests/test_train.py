@@ -107,3 +107,19 @@ def test_ddp_on_cpu_with_two_processes(tmp_path, cache_dir):
     assert "run directory:" in r.stdout
     assert (out / "checkpoints" / "last.ckpt").is_file()
     assert "world_size=2" in r.stderr or "distributed_backend=gloo" in r.stderr
+
+
+@pytest.mark.slow
+def test_same_seed_same_curves_with_two_loader_workers(tmp_path, cache_dir):
+    """The augmentation stream depends on (seed, epoch, sample), not on worker scheduling."""
+    import csv
+
+    curves = []
+    for run in ("a", "b"):
+        cfg = _cfg(tmp_path / run, cache_dir, [*BACKBONE["pointnet2"], "data.num_workers=2",
+                                               "aug=all", "test=false"])
+        train(cfg)
+        rows = list(csv.DictReader(open(tmp_path / run / "csv" / "metrics.csv")))
+        curves.append([(r["epoch"], r.get("train/loss"), r.get("val/loss"), r.get("val/kp_rmse"))
+                       for r in rows])
+    assert len(curves[0]) >= 2 and curves[0] == curves[1]
