@@ -27,3 +27,4 @@ train: true
 test: true            # evaluate the test cohort with the best checkpoint after fit
 torch_threads: auto  # auto: the cores left beside the DataLoader workers (at least 1)
 ckpt_path: null       # resume: a checkpoint path, or "last" for this run dir's last.ckpt
+resume: null          # RUN_DIR: rerun that run's saved config.yaml from its last.ckpt, in RUN_DIR

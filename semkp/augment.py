@@ -240,8 +240,19 @@ def compute_targets(scan: Scan, target_cfg: Mapping | None = None) -> np.ndarray
         raise SemkpError(f"scan '{scan.name}': no geodesic distances to make targets from")
     from semkp.geodesic import rbf
     form, eps = target_config(target_cfg)
-    dt = np.ascontiguousarray(scan.geodesic.T, dtype=np.float32)  # (m, n), see speed notes
+    dt = _float32_distances(scan)  # (m, n), see speed notes
     return np.ascontiguousarray(rbf(dt.T, form=form, eps=eps), dtype=np.float32)
+
+
+def _float32_distances(scan: Scan) -> np.ndarray:
+    """scan.geodesic as (m, n) float32, refused (SemkpError) when not finite there: NaN,
+    inf or beyond float32's range would give NaN targets."""
+    with np.errstate(over="ignore"):
+        d = np.ascontiguousarray(scan.geodesic.T, dtype=np.float32)
+    if not np.isfinite(d).all():
+        raise SemkpError(f"scan '{scan.name}': geodesic distances contain NaN, inf or values "
+                         "beyond float32; rerun preprocess with overwrite=true")
+    return d
 
 
 def camera_affine(points: np.ndarray, camera: np.ndarray, params: AugmentParams
@@ -377,6 +388,8 @@ def apply(scan: Scan, params: AugmentParams | None, target_cfg: Mapping | None =
     """
     if scan.geodesic is None:
         raise SemkpError(f"scan '{scan.name}': no geodesic distances to make targets from")
+    if scan.n == 0:
+        raise SemkpError(f"scan '{scan.name}': no points to augment")
     if params is None:
         params = AugmentParams.identity()
     m = scan.m
@@ -398,7 +411,7 @@ def apply(scan: Scan, params: AugmentParams | None, target_cfg: Mapping | None =
     has_vertex = kpi >= 0
     kv = np.where(has_vertex, kpi, 0)
     # Dg, (m, n) float32 (see the speed notes)
-    dg = np.ascontiguousarray(scan.geodesic.T, dtype=np.float32)
+    dg = _float32_distances(scan)
 
     # 1. calibration noise (float32: the cloud is float32 and mm noise dwarfs rounding)
     if calib:

@@ -42,7 +42,8 @@ def find_scans(folder: str | Path) -> list[Path]:
     if not folder.is_dir():
         raise SemkpError("data folder not found", folder)
     sub = folder / io.PREPROCESSED
-    files = sorted((sub if sub.is_dir() else folder).glob("*.npz"))
+    files = sorted(f for f in (sub if sub.is_dir() else folder).glob("*.npz")
+                   if not io.is_temp_or_hidden(f))  # a killed writer's .NAME.PID.tmp.npz
     if not files:
         hint = (f"; run `python -m semkp.preprocess root={folder}` first"
                 if (folder / io.CLOUDS).is_dir() else "")
@@ -51,18 +52,11 @@ def find_scans(folder: str | Path) -> list[Path]:
 
 
 def check_keypoint_count(files: Sequence[Path], m: int) -> None:
-    """Raise SemkpError naming the first scan whose keypoint count is not m. Reads only
-    each npz's small `indexes` member (np.load is lazy), so it is cheap before training."""
+    """Raise SemkpError naming the first scan whose keypoint count is not m, or that is
+    truncated, corrupt or inconsistent (arrays of different lengths). Reads only each
+    npz's array headers (`io.npz_shapes`), so it is cheap before training."""
     for f in files:
-        try:
-            with np.load(f, allow_pickle=False) as z:
-                if "indexes" not in z:
-                    raise SemkpError("npz lacks field 'indexes'", f)
-                k = z["indexes"].size
-        except SemkpError:
-            raise
-        except Exception as e:  # truncated, not a zip, ...
-            raise SemkpError(f"npz is unreadable ({type(e).__name__}: {e})", f) from None
+        k = int(np.prod(io.npz_shapes(f)["indexes"]))
         if k != m:
             raise SemkpError(f"scan has {k} keypoints, the keypoint schema has {m}", f)
 

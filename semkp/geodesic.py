@@ -76,8 +76,9 @@ def geodesic_distances(points: np.ndarray, sources: np.ndarray, t_coef: float = 
     inverse = inverse.reshape(-1)
     if uniq.shape[0] == n:  # no repeats: solve in the caller's order (bit-equal to pp3d's own)
         uniq, inverse = points, np.arange(n)
-    if uniq.shape[0] < 4:
-        raise SemkpError(f"{name}: {uniq.shape[0]} distinct points, the heat method needs at least 4")
+    if uniq.shape[0] <= LAPLACIAN_K:  # potpourri3d's Laplacian takes LAPLACIAN_K neighbours
+        raise SemkpError(f"{name}: {uniq.shape[0]} distinct points, the heat method needs at "
+                         f"least {LAPLACIAN_K + 1}")
     if np.linalg.matrix_rank(uniq - uniq.mean(0), tol=1e-9) < 2:
         raise SemkpError(f"{name}: points are collinear, no surface to measure geodesics on")
     if knn_idx is None or uniq.shape[0] != n:

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Iterator
@@ -44,7 +46,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     delete it on any error. Same folder, so the rename is atomic on POSIX."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp" + path.suffix,
+    # The writer's pid in the name lets a later run tell a killed run's leftovers
+    # (remove_stale_temps) from a live writer's file.
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=".tmp" + path.suffix,
                                dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
@@ -54,6 +58,45 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def is_temp_or_hidden(path: str | Path) -> bool:
+    """True for dot-files, which include atomic_path's temp files `.NAME.PID.XXXX.tmp.EXT`:
+    readers listing a folder skip them (pathlib's glob("*.npz") would match them)."""
+    return Path(path).name.startswith(".")
+
+
+_TEMP_RE = re.compile(r"^\.(?P<stem>.+)\.(?P<pid>\d+)\.[^.]+\.tmp(\.[^.]+)?$")
+
+
+def remove_stale_temps(folder: str | Path) -> list[Path]:
+    """Delete the temp files a killed writer left in `folder` (atomic_path names them
+    `.NAME.PID.XXXX.tmp.EXT`); a temp file whose writer process is still alive is kept,
+    so a concurrent run is not disturbed. Returns the files removed."""
+    folder = Path(folder)
+    removed = []
+    if not folder.is_dir():
+        return removed
+    for f in folder.iterdir():
+        match = _TEMP_RE.match(f.name)
+        if not match or not f.is_file() or _pid_alive(int(match["pid"])):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            f.unlink()
+            removed.append(f)
+    return removed
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, OverflowError):
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
 
 
 # ----------------------------------------------------------------------------- PLY
@@ -77,13 +120,20 @@ def _parse_ply_header(f, path: Path):
             continue
         if words[0] == "end_header":
             break
+        bad = lambda: SemkpError(f"PLY header line '{' '.join(words)[:60]}' is malformed", path)
         if words[0] == "format":
+            if len(words) < 2:
+                raise bad()
             fmt = words[1]
         elif words[0] == "element":
+            if len(words) != 3 or not words[2].isdigit():
+                raise bad()  # also a negative or non-numeric count
             elements.append([words[1], int(words[2]), []])
         elif words[0] == "property":
             if not elements:
                 raise SemkpError("PLY property before any element", path)
+            if len(words) < 3 or (words[1] == "list" and len(words) != 5):
+                raise bad()
             if words[1] == "list":
                 elements[-1][2].append((words[-1], None))
             elif words[1] in _PLY_TYPES:
@@ -114,11 +164,20 @@ def read_ply(path: str | Path) -> dict:
             for need in ("x", "y", "z"):
                 if need not in names:
                     raise SemkpError(f"PLY vertex has no '{need}' property", path)
+            if len(set(names)) != len(names):
+                raise SemkpError(f"PLY vertex properties repeat a name: {names}", path)
+            left = os.fstat(f.fileno()).st_size - f.tell()
+            if n > left:  # even ascii needs a byte per vertex: a corrupt count, not a hang
+                raise SemkpError(f"PLY truncated: header says {n} vertices, {left} bytes follow",
+                                 path)
             if fmt == "ascii":
                 rows = [f.readline() for _ in range(n)] if n else []
                 try:
-                    data = np.loadtxt(rows, dtype=np.float64, ndmin=2) if n else np.zeros((0, len(props)))
-                except ValueError as e:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # "input contained no data": checked below
+                        data = (np.loadtxt(rows, dtype=np.float64, ndmin=2) if n
+                                else np.zeros((0, len(props))))
+                except (ValueError, UnicodeDecodeError) as e:
                     raise SemkpError(f"PLY ascii vertex data unreadable ({e})", path) from None
                 if data.shape != (n, len(props)):
                     raise SemkpError(f"PLY ascii vertex data is {data.shape}, header says "
@@ -253,17 +312,22 @@ def read_npz(path: str | Path, keypoints: np.ndarray | None = None) -> Scan:
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
         raise SemkpError(f"npz is truncated or corrupt ({type(e).__name__}: {e}); {fix}",
                          path) from None
+    _check_npz_shapes({k: a.shape for k, a in d.items()}, path)
+    for key, a in d.items():  # strings would parse, complex lose a part, bool mean nothing
+        if a.dtype.kind not in "fiu":
+            raise SemkpError(f"npz {key} has dtype {a.dtype}, expected {np.dtype(NPZ_FIELDS[key])}; "
+                             f"{fix}", path)
     v = d["vertices"]
-    n = v.shape[0] if v.ndim == 2 else -1
+    n = v.shape[0]
     idx = d["indexes"].reshape(-1)
-    for key, shape in (("labels", (n,)), ("normals", (n, 3)), ("curvature", (n,)),
-                       ("distance_on_the_manifold", (n, idx.size)),
-                       ("gaussian_distance", (n, idx.size))):
-        if key in d and d[key].shape != shape:
-            raise SemkpError(f"npz arrays disagree: {key} is {d[key].shape}, expected {shape} "
-                             f"for {n} vertices and {idx.size} keypoints; {fix}", path)
-    if n < 0 or v.shape[1] != 3:
-        raise SemkpError(f"npz vertices are {v.shape}, expected (n, 3); {fix}", path)
+    if idx.dtype.kind not in "iu":
+        raise SemkpError(f"npz indexes have dtype {idx.dtype}, expected integers; {fix}", path)
+    f32max = float(np.finfo(np.float32).max)  # targets and training run in float32
+    for key in ("vertices", "distance_on_the_manifold"):
+        a = d[key]
+        if a.dtype.kind not in "fiu" or not np.isfinite(a).all() or (a.size and np.abs(a).max() > f32max):
+            what = "NaN, inf or values beyond float32" if a.dtype.kind in "fiu" else f"dtype {a.dtype}"
+            raise SemkpError(f"npz {key} contain {what}; {fix}", path)
     if idx.size and (idx.min() < 0 or idx.max() >= n):
         raise SemkpError(f"npz keypoint indexes out of range 0..{n - 1}; {fix}", path)
     try:
@@ -273,3 +337,49 @@ def read_npz(path: str | Path, keypoints: np.ndarray | None = None) -> Scan:
                     curvature=d.get("curvature"), name=path.stem)
     except SemkpError as e:
         raise SemkpError(f"{e.problem}; {fix}", path) from None
+
+
+_NPZ_FIX = "delete it or rerun preprocess with overwrite=true"
+
+
+def _check_npz_shapes(shapes: dict, path: Path) -> None:
+    """Raise SemkpError unless the npz arrays' shapes agree (n vertices, m keypoints)."""
+    v = shapes["vertices"]
+    if len(v) != 2 or v[1] != 3:
+        raise SemkpError(f"npz vertices are {v}, expected (n, 3); {_NPZ_FIX}", path)
+    n, m = v[0], int(np.prod(shapes["indexes"]))
+    for key, shape in (("labels", (n,)), ("normals", (n, 3)), ("curvature", (n,)),
+                       ("distance_on_the_manifold", (n, m)), ("gaussian_distance", (n, m))):
+        if key in shapes and tuple(shapes[key]) != shape:
+            raise SemkpError(f"npz arrays disagree: {key} is {tuple(shapes[key])}, expected "
+                             f"{shape} for {n} vertices and {m} keypoints; {_NPZ_FIX}", path)
+
+
+def npz_shapes(path: str | Path) -> dict[str, tuple[int, ...]]:
+    """{field: shape} of a preprocessed npz from the arrays' headers only (cheap: no array
+    is read), checked to agree as `read_npz` checks them. SemkpError naming the file and
+    the fix on a missing, truncated, corrupt or inconsistent file."""
+    path = Path(path)
+    try:
+        shapes = {}
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                key = info.filename[:-4] if info.filename.endswith(".npy") else None
+                if key not in NPZ_FIELDS:
+                    continue
+                with zf.open(info) as f:
+                    fmt = np.lib.format
+                    version = fmt.read_magic(f)
+                    read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                    shape, _, _ = read(f)
+                shapes[key] = tuple(int(x) for x in shape)
+    except FileNotFoundError:
+        raise SemkpError("npz file missing", path) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise SemkpError(f"npz is truncated or corrupt ({type(e).__name__}: {e}); {_NPZ_FIX}",
+                         path) from None
+    missing = [k for k in ("vertices", "indexes", "distance_on_the_manifold") if k not in shapes]
+    if missing:
+        raise SemkpError(f"npz lacks field(s) {missing}; {_NPZ_FIX}", path)
+    _check_npz_shapes(shapes, path)
+    return shapes

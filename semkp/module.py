@@ -4,14 +4,55 @@ loss = mean over points and keypoints of (heat_pred - heat_target)^2  (paper, eq
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable, Sequence
 
+import math
+import random
+
 import lightning as L
+import numpy as np
 import torch
 from torch import nn
 from torchmetrics import MeanMetric, MinMetric
 
+from semkp.errors import SemkpError
 from semkp.metrics import KeypointError
+
+
+def rng_states() -> dict:
+    """torch (CPU, CUDA), numpy and Python global RNG states, as plain values and tensors
+    (checkpoints load with weights_only=True)."""
+    np_state = np.random.get_state()
+    out = {"torch": torch.get_rng_state(), "python": _plain(random.getstate()),
+           "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)),
+                     "pos": int(np_state[2]), "has_gauss": int(np_state[3]),
+                     "gauss": float(np_state[4])}}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        out["cuda"] = torch.cuda.get_rng_state_all()
+    return out
+
+
+def set_rng_states(states: dict) -> None:
+    torch.set_rng_state(states["torch"])
+    random.setstate(_tuples(states["python"]))
+    n = states["numpy"]
+    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"],
+                         n["has_gauss"], n["gauss"]))
+    if "cuda" in states and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(states["cuda"])
+
+
+def _plain(x):
+    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _tuples(x):
+    return tuple(_tuples(v) for v in x) if isinstance(x, list) else x
+
+
+class NonFiniteLossError(SemkpError, FloatingPointError):
+    """A NaN/inf training loss: the run stops (with a last_good.ckpt, see training_step)."""
 
 
 class KeypointModule(L.LightningModule):
@@ -42,6 +83,7 @@ class KeypointModule(L.LightningModule):
         self.test_kp = KeypointError(m, pck_cm)
         self.val_kp_best = MinMetric()
         self._image_batch = None
+        self._resume_best: float | None = None
 
     def forward(self, points: torch.Tensor, nbrs: dict | None = None) -> torch.Tensor:
         return self.net(points, nbrs)
@@ -53,16 +95,59 @@ class KeypointModule(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         heat, loss = self._step(batch)
         if not torch.isfinite(loss):
-            raise FloatingPointError(
+            saved = self._save_last_good()
+            raise NonFiniteLossError(
                 f"non-finite training loss ({loss.item()}) at epoch {self.current_epoch}, "
-                f"batch {batch_idx} (scans {batch.get('name')}); lower the learning rate")
+                f"batch {batch_idx} (scans {batch.get('name')}); {saved}; lower the learning "
+                f"rate or check those scans")
         self.train_loss(loss.detach(), weight=batch["points"].shape[0])
         self.log("train/loss", self.train_loss, on_step=False, on_epoch=True, prog_bar=True,
                  batch_size=batch["points"].shape[0])
         return loss
 
+    def _save_last_good(self) -> str:
+        """Checkpoint the state before this step (the weights the non-finite loss came
+        from are still finite: nothing was stepped yet) as CHECKPOINTS/last_good.ckpt;
+        returns a phrase for the error message."""
+        trainer = self.trainer
+        if not all(torch.isfinite(p).all() for p in self.parameters()):
+            return ("the weights are already non-finite, so no checkpoint was written "
+                    "(checkpoints/last.ckpt holds the last finished epoch)")
+        ckpt_cb = trainer.checkpoint_callback
+        folder = Path(getattr(ckpt_cb, "dirpath", None) or Path(trainer.default_root_dir) / "checkpoints")
+        rank = trainer.global_rank
+        path = folder / ("last_good.ckpt" if rank == 0 else f"last_good-rank{rank}.ckpt")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            if trainer.world_size == 1:
+                trainer.save_checkpoint(path)
+            else:  # save_checkpoint is collective; only this rank saw the bad loss
+                from semkp.io import atomic_path
+                ckpt = trainer._checkpoint_connector.dump_checkpoint(weights_only=False)
+                with atomic_path(path) as tmp:
+                    torch.save(ckpt, tmp)
+        except Exception as e:  # pragma: no cover - report the loss, not the save
+            return f"the last good state could not be saved ({type(e).__name__}: {e})"
+        return f"the last good state (before this step) is in {path}"
+
     def on_train_start(self) -> None:
         self.val_kp_best.reset()  # the sanity check must not count as an epoch
+        if self._resume_best is not None and math.isfinite(self._resume_best):
+            self.val_kp_best(torch.tensor(self._resume_best, device=self.device))
+        self._resume_best = None
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["semkp_rng_states"] = rng_states()
+        checkpoint["semkp_val_kp_rmse_best"] = float(self.val_kp_best.min_value)
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        # Lightning keeps neither the global RNGs (the head's dropout and the loaders'
+        # base seeds draw from torch's) nor torchmetrics states, so a resumed run would
+        # differ from an uninterrupted one. Restored here, before the first training
+        # loader is made (the sanity check Lightning runs next isolates the RNGs).
+        if checkpoint.get("semkp_rng_states") is not None:
+            set_rng_states(checkpoint["semkp_rng_states"])
+        self._resume_best = checkpoint.get("semkp_val_kp_rmse_best")
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         heat, loss = self._step(batch)

@@ -52,6 +52,8 @@ DEFAULT_N_POINTS = 20000
 #: Between the paper's peak heat of a well seen (0.79) and a poorly seen (0.45) keypoint.
 DEFAULT_LOW_CONFIDENCE = 0.6
 SCAN_SUFFIXES = (".ply", ".npz")
+#: Fewest points any backbone can take (PointNet++ interpolates from 3 neighbours).
+NET_MIN_POINTS = 3
 
 
 # ----------------------------------------------------------------------------- model
@@ -165,8 +167,10 @@ def load_model(ckpt_path: str | Path, device: str = "cpu",
     if min_points is None:
         first = _first_sampling_level(net)
         min_points = first if first is not None else max(1, n_points // 10)
+    # whatever is asked, a cloud needs NET_MIN_POINTS (PointNet++'s feature propagation
+    # interpolates from 3 neighbours; fewer gave a bare ValueError deep in the network)
     return Predictor(net=net, schema=schema, meta=meta, device=dev, n_points=n_points,
-                     min_points=int(min_points), path=path)
+                     min_points=max(int(min_points), NET_MIN_POINTS), path=path)
 
 
 # ----------------------------------------------------------------------------- scans
@@ -187,7 +191,7 @@ def find_inputs(path: str | Path) -> list[Path]:
             break
     files = {}
     for f in sorted(path.iterdir()):
-        if f.is_file() and f.suffix.lower() in SCAN_SUFFIXES:
+        if f.is_file() and f.suffix.lower() in SCAN_SUFFIXES and not io.is_temp_or_hidden(f):
             if f.stem not in files or f.suffix.lower() == ".ply":
                 files[f.stem] = f
     if not files:
@@ -215,7 +219,11 @@ def read_points(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
             raise SemkpError(f"npz is unreadable ({type(e).__name__}: {e})", path) from None
         if points.ndim != 2 or points.shape[1] != 3:
             raise SemkpError(f"npz vertices are {points.shape}, expected (n, 3)", path)
-        points = points.astype(np.float32)
+        if points.dtype.kind not in "fiu":  # strings would parse, complex lose a part
+            raise SemkpError(f"npz vertices have dtype {points.dtype}, expected real numbers",
+                             path)
+        with np.errstate(over="ignore"):  # float64 beyond float32: inf, refused below
+            points = points.astype(np.float32)
     bad = ~np.isfinite(points).all(axis=1)
     if bad.any():
         raise SemkpError(f"{int(bad.sum())} of {len(points)} point(s) have NaN or inf "

@@ -118,7 +118,10 @@ def preprocess_folder(root: str | Path, m: int = 6, n_points: int = 20000, seed:
     summary, jobs = PreprocessSummary(), []
     kwargs = dict(m=m, n_points=n_points, seed=seed, max_snap_distance=max_snap_distance,
                   target_form=target_form, eps=eps, t_coef=t_coef)
-    for ply in sorted(clouds.glob("*.ply")):
+    # A killed run leaves no file under a final name, only atomic_path temps: remove
+    # those of dead writers (a live concurrent run's are kept) and never read them.
+    io.remove_stale_temps(out_dir)
+    for ply in sorted(p for p in clouds.glob("*.ply") if not io.is_temp_or_hidden(p)):
         csv, out = root / io.ANNOTATIONS / f"{ply.stem}.csv", out_dir / f"{ply.stem}.npz"
         if (not overwrite and out.is_file() and csv.is_file()
                 and out.stat().st_mtime >= max(ply.stat().st_mtime, csv.stat().st_mtime)):

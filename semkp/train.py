@@ -13,10 +13,13 @@ from pathlib import Path
 
 import lightning as L
 import torch
+import yaml
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from semkp.errors import SemkpError
+from semkp.io import atomic_path, remove_stale_temps
 from semkp.memory import keep_freed_memory
 from semkp.scan import KeypointSchema
 
@@ -70,12 +73,34 @@ def set_torch_threads(cfg: DictConfig) -> int:
     return int(want)
 
 
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Lightning's torch.save of checkpoints, through a temp file renamed into place: a
+    run killed while writing last.ckpt keeps the previous last.ckpt whole (Lightning
+    writes the final name directly)."""
+
+    def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
+        if "://" in str(path):  # remote file systems: Lightning's own way
+            return super().save_checkpoint(checkpoint, path, storage_options)
+        with atomic_path(path) as tmp:
+            super().save_checkpoint(checkpoint, tmp, storage_options)
+
+
+def _checkpoint_step(path: str) -> int:
+    """The global step a Lightning checkpoint was saved at (this run's own file)."""
+    try:
+        return int(torch.load(path, map_location="cpu", weights_only=False, mmap=True)["global_step"])
+    except Exception as e:
+        raise SemkpError(f"checkpoint is unreadable ({type(e).__name__}: {e}); resume from "
+                         "another one (ckpt_path=PATH) or start afresh", path) from None
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit and test as configured; returns {metric name: value} (train/val/test)."""
     L.seed_everything(cfg.seed, workers=True)
     set_torch_threads(cfg)
     keep_freed_memory()  # activations reuse freed pages instead of faulting in fresh ones
     output_dir = Path(cfg.paths.output_dir)
+    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), output_dir)
     schema = KeypointSchema.from_config(cfg.keypoints)
     net = instantiate(cfg.backbone, out_channels=schema.m)
     # _partial_ here and below: objects go in as-is (instantiate would turn a dataclass
@@ -84,35 +109,141 @@ def train(cfg: DictConfig) -> dict[str, float]:
     model = instantiate(cfg.model, _partial_=True)(net=net, meta=checkpoint_meta(cfg))
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))
-    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
-    if trainer.global_rank == 0:
-        output_dir.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(cfg, output_dir / "config.yaml", resolve=False)
-    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), output_dir)
-    metrics: dict[str, float] = {}
-    if cfg.get("train", True):
-        trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
-        metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
-    if cfg.get("test", True):
-        best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
-        if not best or cfg.trainer.get("fast_dev_run"):
-            best = None  # fast_dev_run saves no checkpoint: test the weights in memory
-        trainer.test(model, datamodule=datamodule, ckpt_path=best)
-        metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
-    for lg in loggers:
-        lg.finalize("success")
+    status = "failed"
+    try:
+        extra = {} if "plugins" in cfg.trainer else {"plugins": [AtomicCheckpointIO()]}
+        trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
+        if trainer.global_rank == 0:
+            remove_stale_temps(output_dir / "checkpoints")  # a kill mid-write leaves only a temp
+            output_dir.mkdir(parents=True, exist_ok=True)
+            OmegaConf.save(cfg, output_dir / "config.yaml", resolve=False)
+        resumed_step = _checkpoint_step(ckpt_path) if ckpt_path else None
+        for lg in loggers:  # semkp.loggers.CSVLogger: keep the rows the checkpoint holds
+            if hasattr(lg, "start") and cfg.get("train", True):
+                lg.start(resumed_step)
+        metrics: dict[str, float] = {}
+        if cfg.get("train", True):
+            trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
+            metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+        if cfg.get("test", True):
+            best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
+            if not best or cfg.trainer.get("fast_dev_run"):
+                best = None  # fast_dev_run saves no checkpoint: test the weights in memory
+            trainer.test(model, datamodule=datamodule, ckpt_path=best)
+            metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+        status = "success"
+    finally:  # close the event files also when the run fails (a multirun goes on)
+        for lg in loggers:
+            try:
+                lg.finalize(status)
+            except Exception:  # pragma: no cover - never hide the run's own error
+                log.exception("could not close logger %s", type(lg).__name__)
     return metrics
 
 
+# ----------------------------------------------------------------------------- resume
+def restore_run(run_dir: str | Path, overrides: list[str] = ()) -> DictConfig:
+    """The config of the run in `run_dir` (its saved config.yaml), set to resume it from
+    its last.ckpt into the same directory. `overrides` (`key=value` of plain values, e.g.
+    `trainer.max_epochs=60`) are applied on top; group choices (`backbone=...`) are
+    refused: the resumed run is the same experiment."""
+    run_dir = Path(run_dir).expanduser().resolve()
+    saved = run_dir / "config.yaml"
+    if not saved.is_file():
+        raise SemkpError("resume=RUN_DIR: no config.yaml of a semkp.train run there", run_dir)
+    if not (run_dir / "checkpoints" / "last.ckpt").is_file():
+        raise SemkpError("resume=RUN_DIR: the run has no checkpoints/last.ckpt to resume from "
+                         "(it was killed before its first epoch ended: start it afresh)", run_dir)
+    try:
+        cfg = OmegaConf.load(saved)
+    except Exception as e:
+        raise SemkpError(f"unreadable config ({type(e).__name__}: {e})", saved) from None
+    for item in overrides:
+        key, sep, value = item.lstrip("+").partition("=")
+        if not sep:
+            raise SemkpError(f"resume: override '{item}' is not key=value")
+        if key == "resume" or key.startswith("hydra.") or key.startswith("~"):
+            continue
+        current = OmegaConf.select(cfg, key, default=None, throw_on_missing=False)
+        if isinstance(current, (DictConfig, ListConfig)) or (current is None and "." not in key):
+            raise SemkpError(f"resume: '{item}' changes a config group or a section; a resumed "
+                             "run keeps its config (plain values such as trainer.max_epochs=N "
+                             "may change)", saved)
+        OmegaConf.update(cfg, key, yaml.safe_load(value) if value else None, force_add=True)
+    cfg.paths.output_dir = str(run_dir)
+    cfg.ckpt_path = "last"
+    cfg.resume = None
+    return cfg
+
+
+# ----------------------------------------------------------------------------- CLI
+#: Jobs of this process that failed (a multirun goes on; the CLI's exit status is 1).
+FAILED_JOBS: list[str] = []
+
+
+def _is_multirun() -> bool:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+        return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    except Exception:  # pragma: no cover
+        return False
+
+
+def _write_status(out: Path, status: str, metrics: dict, error: str | None) -> None:
+    """RUN/status.json: {"status": "ok"|"failed", "error": one line|null, "metrics": {...}}
+    (semkp.report reads it)."""
+    import json
+    finite = {k: (v if v == v and abs(v) != float("inf") else None) for k, v in metrics.items()}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_path(out / "status.json") as tmp:
+            tmp.write_text(json.dumps({"status": status, "error": error, "metrics": finite},
+                                      indent=2, sort_keys=True) + "\n")
+    except OSError as e:  # an unwritable run dir must not hide the run's own result
+        print(f"warning: cannot write {out / 'status.json'} ({e})", file=sys.stderr)
+
+
 def main(cfg: DictConfig) -> float | None:
-    """CLI body: run, print the run dir, return the metric a sweeper would optimise."""
+    """CLI body: run, write RUN/status.json, print the run dir, return the metric a
+    sweeper would optimise. A failing job writes its traceback to RUN/error.log and a
+    one-line error to status.json; in a multirun the next job still runs (the exit
+    status is 1 at the end), a single run exits 1 at once."""
+    import traceback
+
+    if cfg.get("resume"):
+        from hydra.core.hydra_config import HydraConfig
+        overrides = list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+        try:
+            cfg = restore_run(cfg.resume, overrides)
+        except SemkpError as e:
+            print(f"error: {e}", file=sys.stderr)
+            raise SystemExit(1)
+    out = Path(cfg.paths.output_dir)
+    rank0 = L.fabric.utilities.rank_zero.rank_zero_only.rank == 0
     try:
         metrics = train(cfg)
-    except SemkpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(1)
-    out = cfg.paths.output_dir
-    if L.fabric.utilities.rank_zero.rank_zero_only.rank == 0:
+    except Exception as e:
+        one_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if not isinstance(e, SemkpError):
+            one_line = f"{type(e).__name__}: {one_line}"
+        if rank0:
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+                (out / "error.log").write_text(traceback.format_exc())
+            except OSError:
+                pass
+            _write_status(out, "failed", {}, one_line)
+        log.error("run failed: %s (traceback in %s)", one_line, out / "error.log")
+        print(f"error: {one_line}", file=sys.stderr)
+        if _is_multirun():
+            FAILED_JOBS.append(str(out))
+            return None
+        if isinstance(e, SemkpError):
+            raise SystemExit(1)
+        raise
+    if rank0:
+        _write_status(out, "ok", metrics, None)
         shown = {k: round(v, 4) for k, v in metrics.items()
                  if k.split("/")[-1] in ("loss", "kp_rmse", "kp_rmse_best", "pck5", "pck10")}
         print(f"metrics: {shown}")
@@ -120,8 +251,22 @@ def main(cfg: DictConfig) -> float | None:
     return metrics.get("val/kp_rmse_best")
 
 
-if __name__ == "__main__":
+def _cli() -> None:
     import hydra
     from semkp.cli import CONF_DIR
 
+    argv = sys.argv[1:]
+    # resume=RUN_DIR: Hydra's own files (.hydra/, the log) go to that run's folder too,
+    # not to a fresh time-stamped one
+    resume = [a.split("=", 1)[1] for a in argv if a.startswith("resume=")]
+    if resume and resume[-1] and not any(a.startswith("hydra.run.dir=") for a in argv):
+        sys.argv.append(f"hydra.run.dir={resume[-1]}")
     hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(main)()
+    if FAILED_JOBS:
+        print(f"error: {len(FAILED_JOBS)} job(s) failed: {', '.join(FAILED_JOBS)} "
+              "(see error.log in each)", file=sys.stderr)
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    _cli()

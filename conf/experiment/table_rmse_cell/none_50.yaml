@@ -1,0 +1,7 @@
+# @package _global_
+# Table I, first column: no augmentation, 50 epochs (cpu_sweep: sweep_epochs.short).
+defaults:
+  - override /aug: none
+
+trainer:
+  max_epochs: ${oc.select:sweep_epochs.short,50}

@@ -1,0 +1,5 @@
+# @package backbone
+# KPConv for preset=cpu_sweep: the same network as preset=cpu.
+defaults:
+  - cpu_kpconv
+  - _self_

@@ -1,0 +1,502 @@
+"""`python -m semkp.report DIR [name=NAME] [experiments=PATH|none]`: tables and plots of a sweep.
+
+DIR is a Hydra multirun directory of `semkp.train` (conf/experiment/*.yaml): a
+`multirun.yaml` and one folder per job holding `.hydra/{overrides,hydra,config}.yaml`,
+`csv/metrics.csv` (the CSVLogger) or `tensorboard/` events, and `status.json` (written
+by semkp.train at the end of every run). Writes DIR/report/ and experiments/NAME/:
+
+- `report.md`: the tables in the paper's layout that the sweep's keys allow
+  - Table I (`table_rmse`): test keypoint RMSE (cm) per backbone x setting;
+  - Table II (`sampling_study`): test MSE of the heat targets x 10^-3, "with / without"
+    augmentation per training-set size;
+  - ablation (`aug` swept): final train / validation / test loss and RMSE per aug;
+  - every job, with its overrides and status (a failed one with its error line);
+- `loss_curves.png`: train (dashed) and validation (solid) loss per epoch, log scale, one
+  line per setting (augmentation), one panel per backbone; the test loss of the final
+  model is a star at its last epoch (the test cohort is evaluated once, after fitting);
+- `summary.json`: the same numbers for scripts.
+
+Several seeds per cell are shown as mean +- sd (n) and a shaded band (min..max). A cell
+whose jobs all failed reads FAILED, one never started MISSING: never a silent gap.
+NAME is the experiment's `task_name` (ablation_aug, table_rmse, sampling_study), with
+`_<preset>` appended unless the preset is `paper` (so the cpu and paper runs do not
+overwrite each other).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from semkp.errors import SemkpError
+
+#: The paper's numbers (Falque et al. 2023, real cattle), keyed as the report's cells.
+PAPER_TABLE_I = {  # keypoint RMSE, cm
+    "pointnet2": {"none_50": 7.02, "all_50": 5.76, "all_150": 5.60},
+    "kpconv": {"none_50": 7.15, "all_50": 6.41, "all_150": 5.98},
+}
+PAPER_TABLE_II = {  # test MSE x 10^-3, (with, without) augmentation
+    "pointnet2": {"n200": (0.90, 1.01), "n100": (0.88, 1.31), "n50": (0.94, 1.41)},
+    "kpconv": {"n200": (1.12, 1.32), "n100": (1.17, 1.50), "n50": (1.13, 1.76)},
+}
+BACKBONE_NAMES = {"pointnet2": "PointNet++", "kpconv": "KPConv"}
+AUG_ORDER = ["none", "calibration", "dropout", "scale", "flip", "shear_forward", "shear_sideway", "all"]
+SPLIT_ORDER = ["full", "n200", "n100", "n50"]
+CELL_ORDER = ["none_50", "all_50", "all_150"]
+CELL_KEY = "experiment/table_rmse_cell"
+CURVES = ("train/loss", "val/loss", "val/kp_rmse")
+
+
+@dataclass
+class Job:
+    """One job folder of a multirun: what it ran and what it measured."""
+    dir: Path
+    num: int
+    overrides: list[str]
+    choices: dict[str, str]
+    config: dict
+    status: str = "failed"            # ok | failed | incomplete | missing
+    error: str = ""
+    final: dict[str, float] = field(default_factory=dict)   # test/..., val/kp_rmse_best, ...
+    curves: dict[str, dict[int, float]] = field(default_factory=dict)  # key -> {epoch: value}
+
+    @property
+    def seed(self):
+        return self.config.get("seed")
+
+    def get(self, key: str, default=None):
+        return self.choices.get(key, default)
+
+
+# ----------------------------------------------------------------------------- reading
+def _read_yaml(path: Path):
+    try:
+        return yaml.safe_load(path.read_text()) if path.is_file() else None
+    except (OSError, yaml.YAMLError):
+        return None
+
+
+def _float(v) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def read_csv_metrics(path: Path) -> tuple[dict[str, dict[int, float]], dict[str, float]]:
+    """Lightning's metrics.csv -> ({curve key: {epoch: value}}, {final key: value}).
+    Rows per epoch hold train or val keys; test keys come in the last row(s). A resumed
+    run may repeat an epoch: the later row wins."""
+    curves: dict[str, dict[int, float]] = {k: {} for k in CURVES}
+    final: dict[str, float] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            epoch = _float(row.get("epoch"))
+            for key, raw in row.items():
+                v = _float(raw)
+                if v is None or key in ("epoch", "step"):
+                    continue
+                if key in curves and epoch is not None:
+                    curves[key][int(epoch)] = v
+                if key.startswith(("test/", "val/", "train/")):
+                    final[key] = v  # last logged value of each key
+    return curves, final
+
+
+def read_tensorboard(folder: Path) -> tuple[dict[str, dict[int, float]], dict[str, float]]:
+    """The same from TensorBoard event files (when the CSV logger was off)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0}).Reload()
+    tags = set(acc.Tags().get("scalars", []))
+    step_epoch = {e.step: int(e.value) for e in acc.Scalars("epoch")} if "epoch" in tags else {}
+    curves: dict[str, dict[int, float]] = {k: {} for k in CURVES}
+    final: dict[str, float] = {}
+    for tag in tags:
+        if not tag.startswith(("train/", "val/", "test/")):
+            continue
+        events = acc.Scalars(tag)
+        if tag in curves:
+            for i, e in enumerate(events):
+                curves[tag][step_epoch.get(e.step, i)] = float(e.value)
+        if events:
+            final[tag] = float(events[-1].value)
+    return curves, final
+
+
+def _error_line(job_dir: Path) -> str:
+    """The last line of a traceback in the job's error.log or Hydra log, if any."""
+    for name in ("error.log", *sorted(p.name for p in job_dir.glob("*.log"))):
+        p = job_dir / name
+        if not p.is_file():
+            continue
+        lines = [ln.strip() for ln in p.read_text(errors="replace").splitlines() if ln.strip()]
+        hits = [ln for ln in lines if ("Error" in ln or "error:" in ln or "Exception" in ln)
+                and not ln.startswith(("File ", "Traceback"))]
+        if hits:
+            return hits[-1][:300]
+    return ""
+
+
+def read_job(job_dir: Path) -> Job:
+    hydra_dir = job_dir / ".hydra"
+    overrides = _read_yaml(hydra_dir / "overrides.yaml") or []
+    hydra_cfg = _read_yaml(hydra_dir / "hydra.yaml") or {}
+    choices = {k: str(v) for k, v in
+               ((hydra_cfg.get("hydra") or {}).get("runtime", {}).get("choices") or {}).items()
+               if v is not None}
+    config = _read_yaml(hydra_dir / "config.yaml") or _read_yaml(job_dir / "config.yaml") or {}
+    num = int(job_dir.name) if job_dir.name.isdigit() else -1
+    job = Job(job_dir, num, [str(o) for o in overrides], choices, config)
+    if (job_dir / "csv" / "metrics.csv").is_file():
+        job.curves, job.final = read_csv_metrics(job_dir / "csv" / "metrics.csv")
+    elif any((job_dir / "tensorboard").rglob("events.out.tfevents.*")):
+        job.curves, job.final = read_tensorboard(job_dir / "tensorboard")
+    status = _read_yaml(job_dir / "status.json")  # JSON is YAML
+    if isinstance(status, dict):
+        job.status = "ok" if status.get("status") in ("ok", "success") else "failed"
+        job.error = str(status.get("error") or "")
+        for k, v in (status.get("metrics") or {}).items():
+            if _float(v) is not None:
+                job.final.setdefault(k, _float(v))
+    elif any(k.startswith("test/") for k in job.final):
+        job.status = "ok"  # an older semkp.train without status.json
+    elif job.final:
+        job.status, job.error = "incomplete", "no test metrics and no status.json (killed, or still running)"
+    else:
+        job.status = "failed"
+    if job.status == "failed" and not job.error:
+        job.error = _error_line(job_dir) or "no metrics and no status.json"
+    return job
+
+
+def _expected_overrides(sweep_dir: Path) -> list[list[str]] | None:
+    """Each job's override list as the sweep defined it (multirun.yaml), or None."""
+    path = sweep_dir / "multirun.yaml"
+    if not path.is_file():
+        return None
+    try:
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+        from omegaconf import OmegaConf
+
+        cfg = OmegaConf.load(path)
+        params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True) or {}
+        args = [f"{k}={v}" for k, v in params.items()] + list(cfg.hydra.overrides.task)
+        parsed = OverridesParser.create().parse_overrides(args)
+        return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+    except Exception:  # an older or foreign multirun.yaml: fall back to the job folders
+        return None
+
+
+def read_sweep(sweep_dir: str | Path) -> list[Job]:
+    """Every job of the multirun in `sweep_dir`, the ones never started as `missing`."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise SemkpError("not a directory", sweep_dir)
+    dirs = sorted((d for d in sweep_dir.iterdir() if d.is_dir() and (d / ".hydra").is_dir()),
+                  key=lambda d: (not d.name.isdigit(), int(d.name) if d.name.isdigit() else 0, d.name))
+    jobs = [read_job(d) for d in dirs]
+    expected = _expected_overrides(sweep_dir)
+    if not jobs and not expected:
+        raise SemkpError("no job folders (with .hydra/) and no multirun.yaml: not a multirun "
+                         "directory of semkp.train", sweep_dir)
+    seen = {frozenset(j.overrides) for j in jobs}
+    template = jobs[0] if jobs else None
+    for i, ovr in enumerate(expected or []):
+        if frozenset(ovr) in seen:
+            continue
+        choices = dict(template.choices) if template else {}
+        config = {"seed": template.seed} if template else {}
+        for o in ovr:
+            key, _, value = o.lstrip("+").partition("=")
+            if key == "seed":
+                config["seed"] = int(value) if value.lstrip("-").isdigit() else value
+            elif "." not in key:
+                choices[key] = value
+        jobs.append(Job(sweep_dir / str(i), i, list(ovr), choices, config,
+                        status="missing", error="never ran (no job folder)"))
+    return jobs
+
+
+# ----------------------------------------------------------------------------- numbers
+def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
+    if not values:
+        return ""
+    v = np.asarray(values) * scale
+    if len(v) == 1:
+        return f"{v[0]:.{digits}f}"
+    return f"{v.mean():.{digits}f} ± {v.std(ddof=1):.{digits}f} (n={len(v)})"
+
+
+def cell_text(jobs: list[Job], key: str, scale: float = 1.0, digits: int = 2) -> str:
+    """mean ± sd of `key` over the ok jobs of a cell; FAILED / MISSING when none is."""
+    if not jobs:
+        return "MISSING"
+    vals = [j.final[key] for j in jobs if j.status == "ok" and key in j.final]
+    bad = [j for j in jobs if j.status != "ok"]
+    if not vals:
+        kinds = {j.status for j in jobs}
+        return "MISSING" if kinds == {"missing"} else "FAILED"
+    text = _stat(vals, scale, digits)
+    if bad:
+        text += f" ({len(bad)} of {len(jobs)} FAILED)"
+    return text
+
+
+def _order(values, preferred):
+    values = set(values)
+    return [v for v in preferred if v in values] + sorted(values - set(preferred))
+
+
+def _select(jobs: list[Job], **keys) -> list[Job]:
+    return [j for j in jobs if all(j.get(k) == v for k, v in keys.items())]
+
+
+def _epochs(jobs: list[Job]) -> str:
+    e = sorted({(j.config.get("trainer") or {}).get("max_epochs") for j in jobs} - {None})
+    return "/".join(str(x) for x in e)
+
+
+def table_rmse(jobs: list[Job]) -> str:
+    cells = _order({j.get(CELL_KEY) for j in jobs}, CELL_ORDER)
+    backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
+    label = lambda c: ("no augmentation" if c.startswith("none") else "augmentation") + \
+        f", {_epochs(_select(jobs, **{CELL_KEY: c}))} epochs"
+    head = "| backbone | " + " | ".join(label(c) for c in cells) + " |"
+    rows = [head, "|---" * (len(cells) + 1) + "|"]
+    for b in backbones:
+        rows.append(f"| {BACKBONE_NAMES.get(b, b)} | " + " | ".join(
+            cell_text(_select(jobs, backbone=b, **{CELL_KEY: c}), "test/kp_rmse") for c in cells) + " |")
+    for b in backbones:
+        if b in PAPER_TABLE_I:
+            rows.append(f"| *paper, {BACKBONE_NAMES[b]}* (50 / 50 / 150 epochs, real cattle) | "
+                        + " | ".join(f"*{PAPER_TABLE_I[b].get(c, '')}*" for c in cells) + " |")
+    return ("### Table I: keypoint RMSE on the test cohort (cm)\n\n"
+            "Best checkpoint (by val/kp_rmse), argmax of each heat channel.\n\n" + "\n".join(rows))
+
+
+def table_sampling(jobs: list[Job]) -> str:
+    splits = _order({j.get("split") for j in jobs}, SPLIT_ORDER)
+    backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
+    n_of = {s: ((_select(jobs, split=s) or [None])[0].config.get("split", {}) or {}).get("n_train")
+            if _select(jobs, split=s) else None for s in splits}
+    head = "| backbone | " + " | ".join(f"{n_of[s] or s} samples" for s in splits) + " |"
+    rows = [head, "|---" * (len(splits) + 1) + "|"]
+    for b in backbones:
+        rows.append(f"| {BACKBONE_NAMES.get(b, b)} | " + " | ".join(
+            cell_text(_select(jobs, backbone=b, split=s, aug="all"), "test/loss", 1e3)
+            + " / " + cell_text(_select(jobs, backbone=b, split=s, aug="none"), "test/loss", 1e3)
+            for s in splits) + " |")
+    for b in backbones:
+        if b in PAPER_TABLE_II:
+            rows.append(f"| *paper, {BACKBONE_NAMES[b]}* (real cattle) | " + " | ".join(
+                "*{:.2f} / {:.2f}*".format(*PAPER_TABLE_II[b][s]) if s in PAPER_TABLE_II[b] else ""
+                for s in splits) + " |")
+    return ("### Table II: test MSE of the heat targets (x 10^-3), with / without augmentation\n\n"
+            "`test/loss`: mean squared error of the predicted heat against the targets on the test "
+            "cohort (other calibration, never augmented, every point), best checkpoint. Training "
+            f"epochs: {_epochs(jobs)}.\n\n" + "\n".join(rows))
+
+
+def table_ablation(jobs: list[Job]) -> str:
+    augs = _order({j.get("aug") for j in jobs}, AUG_ORDER)
+    backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
+    cols = [("train/loss", 1e3, "train loss x1e-3"), ("val/loss", 1e3, "val loss x1e-3"),
+            ("test/loss", 1e3, "test loss x1e-3"), ("test/kp_rmse", 1.0, "test RMSE cm")]
+    out = [f"### Ablation: final losses per augmentation ({_epochs(jobs)} epochs)\n\n"
+           "train: last epoch, on augmented training scans (train_points each); val: last epoch, "
+           "held-out training-cohort scans, not augmented; test: the test cohort with the best "
+           "checkpoint."]
+    for b in backbones:
+        rows = [f"**{BACKBONE_NAMES.get(b, b)}**\n", "| aug | " + " | ".join(c[2] for c in cols) + " |",
+                "|---" * (len(cols) + 1) + "|"]
+        for a in augs:
+            sel = _select(jobs, backbone=b, aug=a)
+            rows.append(f"| {a} | " + " | ".join(cell_text(sel, k, s) for k, s, _ in cols) + " |")
+        out.append("\n".join(rows))
+    return "\n\n".join(out)
+
+
+def _swept(jobs: list[Job]) -> set[str]:
+    """Overrides that differ between jobs (the sweep's own), not those they all share."""
+    common = set.intersection(*(set(j.overrides) for j in jobs)) if jobs else set()
+    return common
+
+
+def table_jobs(jobs: list[Job]) -> str:
+    common = _swept(jobs)
+    rows = ["Overrides shared by every job: `" + " ".join(o for o in (jobs[0].overrides if jobs else []) if o in common)
+            + "`; below, each job's own.\n",
+            "| job | overrides | status | epochs run | test/loss x1e-3 | test/kp_rmse cm | val/kp_rmse_best cm | error |",
+            "|---|---|---|---|---|---|---|---|"]
+    for j in sorted(jobs, key=lambda j: j.num):
+        f = lambda k, s=1.0: f"{j.final[k] * s:.3f}" if k in j.final else ""
+        ran = len(j.curves.get("val/loss", {})) or ""
+        status = j.status.upper() if j.status != "ok" else "ok"
+        err = j.error.replace("|", "\\|")
+        rows.append(f"| {j.num} | `{' '.join(o for o in j.overrides if o not in common)}` | {status} | {ran} | {f('test/loss', 1e3)} | "
+                    f"{f('test/kp_rmse')} | {f('val/kp_rmse_best')} | {err} |")
+    return "### Jobs\n\n" + "\n".join(rows)
+
+
+# ----------------------------------------------------------------------------- plot
+def _line_key(jobs: list[Job]) -> list[str]:
+    """The choices that vary across jobs, besides backbone and seed: one line per value."""
+    keys = []
+    for k in ("aug", "split", CELL_KEY):
+        if len({j.get(k) for j in jobs}) > 1:
+            keys.append(k)
+    return keys or ["aug"]
+
+
+def loss_figure(jobs: list[Job], title: str = ""):
+    """Train (dashed) and val (solid) loss per epoch, log y, a panel per backbone."""
+    from semkp.viz import plt
+
+    backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
+    keys = _line_key(jobs)
+    orders = {"aug": AUG_ORDER, "split": SPLIT_ORDER, CELL_KEY: CELL_ORDER}
+    labels = list(product(*[_order({j.get(k) for j in jobs}, orders.get(k, [])) for k in keys]))
+    colors = plt.get_cmap("tab10" if len(labels) <= 10 else "tab20").colors
+    fig, axes = plt.subplots(1, len(backbones), figsize=(6.2 * len(backbones), 4.6), squeeze=False)
+    for ax, b in zip(axes[0], backbones):
+        for i, lab in enumerate(labels):
+            sel = _select(jobs, backbone=b, **dict(zip(keys, lab)))
+            name = " ".join(lab)
+            if not sel or all(j.status == "missing" for j in sel):
+                ax.plot([], [], color=colors[i % len(colors)], label=f"{name} (MISSING)")
+                continue
+            bad = sum(j.status != "ok" for j in sel)
+            if bad:
+                name += f" ({bad} of {len(sel)} FAILED)"
+            for key, style in (("train/loss", "--"), ("val/loss", "-")):
+                series = [j.curves.get(key, {}) for j in sel if j.curves.get(key)]
+                if not series:
+                    continue
+                epochs = sorted(set().union(*series))
+                m = np.array([[s.get(e, np.nan) for e in epochs] for s in series])
+                x = np.asarray(epochs) + 1
+                mean = np.nanmean(m, axis=0)
+                ax.plot(x, mean, style, color=colors[i % len(colors)], lw=1.4,
+                        label=name if key == "val/loss" or not any(j.curves.get("val/loss") for j in sel) else None)
+                if len(series) > 1:
+                    ax.fill_between(x, np.nanmin(m, axis=0), np.nanmax(m, axis=0),
+                                    color=colors[i % len(colors)], alpha=0.15, lw=0)
+            if not any(j.curves.get("val/loss") or j.curves.get("train/loss") for j in sel):
+                ax.plot([], [], "*", color=colors[i % len(colors)], label=f"{name} (no curves logged)")
+            tests = [(max(j.curves.get("val/loss") or {0: 0}) + 1, j.final["test/loss"])
+                     for j in sel if j.status == "ok" and "test/loss" in j.final]
+            if tests:
+                ax.plot(np.mean([t[0] for t in tests]), np.mean([t[1] for t in tests]), "*",
+                        color=colors[i % len(colors)], ms=9, mec="k", mew=0.5)
+        ax.set_yscale("log")
+        ax.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("MSE loss")
+        ax.set_title(BACKBONE_NAMES.get(b, b))
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7)
+    fig.suptitle((title + "\n" if title else "") + "train (dashed), validation (solid), "
+                 "test with the best checkpoint (star); band: min..max over seeds", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+# ----------------------------------------------------------------------------- report
+def experiment_name(jobs: list[Job], sweep_dir: Path) -> str:
+    real = [j for j in jobs if j.config] or jobs
+    cfg = real[0].config if real else {}
+    task = cfg.get("task_name")
+    if not task or task in ("train", "debug"):
+        tags = [t for t in (cfg.get("tags") or []) if t != "dev"]
+        task = tags[0] if tags else sweep_dir.name
+    preset = real[0].get("preset") if real else None
+    return task if preset in (None, "paper") else f"{task}_{preset}"
+
+
+def render(jobs: list[Job], sweep_dir: Path, name: str) -> str:
+    parts = [f"# {name}\n",
+             f"Sweep: `{sweep_dir}`; {len(jobs)} jobs: "
+             + ", ".join(f"{sum(j.status == s for j in jobs)} {s}" for s in ("ok", "failed", "incomplete", "missing")
+                         if any(j.status == s for j in jobs)) + ".",
+             "Loss curves: `loss_curves.png`.\n"]
+    task = next((j.config.get("task_name") for j in jobs if j.config.get("task_name")), "")
+    splits, augs = {j.get("split") for j in jobs}, {j.get("aug") for j in jobs}
+    cell = task == "table_rmse" or any(j.get(CELL_KEY) for j in jobs)
+    sampling = task == "sampling_study" or (len(splits) > 1 and splits & {"n200", "n100", "n50"})
+    if cell:
+        parts.append(table_rmse(jobs))
+    if sampling:
+        parts.append(table_sampling(jobs))
+    if task == "ablation_aug" or (len(augs) > 1 and not cell and not sampling):
+        parts.append(table_ablation(jobs))
+    parts.append(table_jobs(jobs))
+    return "\n\n".join(parts) + "\n"
+
+
+def _summary(jobs: list[Job]) -> dict:
+    return {"jobs": [{"num": j.num, "dir": str(j.dir), "overrides": j.overrides, "status": j.status,
+                      "error": j.error, "seed": j.seed,
+                      "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY) if j.get(k)},
+                      "final": j.final,
+                      "curves": {k: {str(e): v for e, v in c.items()} for k, c in j.curves.items() if c}}
+                     for j in jobs]}
+
+
+def write_report(sweep_dir: str | Path, name: str | None = None,
+                 experiments_dir: str | Path | None = "experiments") -> list[Path]:
+    """Write the report to SWEEP/report/ and (unless None) EXPERIMENTS/NAME/; returns the files."""
+    from semkp.io import atomic_path
+    from semkp.viz import save_figure
+
+    sweep_dir = Path(sweep_dir)
+    jobs = read_sweep(sweep_dir)
+    name = name or experiment_name(jobs, sweep_dir)
+    text = render(jobs, sweep_dir, name)
+    summary = json.dumps(_summary(jobs), indent=1)
+    outs = [sweep_dir / "report"] + ([Path(experiments_dir) / name] if experiments_dir else [])
+    written = []
+    for out in outs:
+        out.mkdir(parents=True, exist_ok=True)
+        for fname, content in (("report.md", text), ("summary.json", summary)):
+            with atomic_path(out / fname) as tmp:
+                Path(tmp).write_text(content)
+            written.append(out / fname)
+        save_figure(loss_figure(jobs, name), out / "loss_curves.png")
+        written.append(out / "loss_curves.png")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    usage = "usage: python -m semkp.report MULTIRUN_DIR [name=NAME] [experiments=PATH|none]"
+    opts = dict(a.split("=", 1) for a in argv if "=" in a)
+    dirs = [a for a in argv if "=" not in a]
+    if len(dirs) != 1 or set(opts) - {"name", "experiments"} or "-h" in argv or "--help" in argv:
+        print(usage, file=sys.stderr)
+        return 2
+    exp = opts.get("experiments", "experiments")
+    try:
+        files = write_report(dirs[0], opts.get("name"), None if exp in ("", "none", "null") else exp)
+    except SemkpError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    jobs = json.loads(files[1].read_text())["jobs"]
+    bad = [j for j in jobs if j["status"] != "ok"]
+    for j in bad:
+        print(f"job {j['num']} {j['status'].upper()}: {' '.join(j['overrides'])}: {j['error']}", file=sys.stderr)
+    print(f"report: {', '.join(str(f.parent) for f in files[::3])} ({len(jobs) - len(bad)} of {len(jobs)} jobs ok)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

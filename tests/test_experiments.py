@@ -1,0 +1,199 @@
+"""The paper's sweeps (conf/experiment/), the launchers and `semkp.report`.
+
+Compose checks run in-process; the end-to-end runs are real `python -m semkp.train -m`
+multiruns on the tiny synthetic preset, each narrowed to one job by single-value
+overrides (a command-line value replaces the experiment's hydra.sweeper.params entry).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from semkp.cli import CONF_DIR
+from semkp.report import main as report_main, read_sweep, write_report
+
+REPO = Path(__file__).resolve().parent.parent
+
+TINY = [
+    "synthetic@data.source.generator=tiny",
+    "data.num_workers=0",
+    "data.batch_size=2",
+    "data.train_points=1024",
+    "trainer.log_every_n_steps=1",
+    "backbone.npoint=[256,64,16,8]",
+    "backbone.width=0.25",
+    "model.image_every_n_epochs=0",
+    "split.n_train=4",          # the tiny training cohort has 8 scans (n50 etc. ask for more)
+]
+
+SWEEPS = {
+    "ablation_aug": {"backbone": "pointnet2,kpconv",
+                     "aug": "none,calibration,dropout,scale,flip,shear_forward,shear_sideway,all"},
+    "table_rmse": {"backbone": "pointnet2,kpconv",
+                   "experiment/table_rmse_cell": "none_50,all_50,all_150"},
+    "sampling_study": {"backbone": "pointnet2,kpconv", "split": "n200,n100,n50", "aug": "all,none"},
+}
+
+
+@pytest.fixture(scope="session")
+def sweep_cache(tmp_path_factory):
+    """One tiny data set for this module's subprocesses."""
+    return tmp_path_factory.mktemp("semkp_sweep_cache")
+
+
+def _compose(overrides):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("train", overrides=list(overrides), return_hydra_config=True)
+
+
+def _multirun(sweep_dir: Path, cache: Path, args: list[str], timeout: int = 300):
+    cmd = [sys.executable, "-m", "semkp.train", "-m", *TINY, *args,  # args win over TINY
+           f"data.source.cache_dir={cache}", f"hydra.sweep.dir={sweep_dir}"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "SEMKP_CACHE": str(cache)}
+    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+# ----------------------------------------------------------------------------- compose
+@pytest.mark.parametrize("name", sorted(SWEEPS))
+def test_experiment_composes_as_a_multirun_of_the_papers_cells(name):
+    cfg = _compose([f"experiment={name}"])
+    assert str(cfg.hydra.mode) == "RunMode.MULTIRUN"
+    params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True)
+    assert params == {"seed": "1", **SWEEPS[name]}
+    assert cfg.task_name == name and name in cfg.tags and cfg.seed == 1
+    # the paper's setting by default: batch 1, every point, SGD, 50 epochs
+    assert cfg.hydra.runtime.choices.preset == "paper"
+    assert (cfg.data.batch_size, cfg.data.train_points) == (1, 20000)
+    assert cfg.optim.optimizer._target_ == "torch.optim.SGD"
+    assert cfg.trainer.max_epochs == 50
+
+
+def test_cpu_sweep_preset_and_seeds_option():
+    cfg = _compose(["experiment=ablation_aug", "preset=cpu_sweep", "seeds=3"])
+    assert cfg.hydra.sweeper.params.seed == "1,2,3"
+    assert cfg.trainer.max_epochs == 30 and cfg.data.train_points == 8192
+    assert cfg.optim.optimizer._target_ == "torch.optim.AdamW"
+    assert cfg.hydra.runtime.choices.preset_backbone == "cpu_sweep_pointnet2"
+    assert list(cfg.backbone.npoint) == [1024, 256, 64, 16] and cfg.backbone.width == 0.5
+    kp = _compose(["experiment=sampling_study", "preset=cpu_sweep", "backbone=kpconv"])
+    assert kp.backbone.first_features == 32 and kp.backbone.first_grid == 0.03
+
+
+@pytest.mark.parametrize("cell, aug, epochs, cpu_epochs", [
+    ("none_50", "none", 50, 30), ("all_50", "all", 50, 30), ("all_150", "all", 150, 90)])
+def test_table_rmse_cells(cell, aug, epochs, cpu_epochs):
+    over = ["experiment=table_rmse", f"experiment/table_rmse_cell={cell}"]
+    cfg = _compose(over)
+    assert cfg.hydra.runtime.choices.aug == aug and cfg.trainer.max_epochs == epochs
+    assert _compose([*over, "preset=cpu_sweep"]).trainer.max_epochs == cpu_epochs
+
+
+def test_launchers_compose():
+    par = _compose(["experiment=sampling_study", "hydra/launcher=parallel"]).hydra.launcher
+    assert par._target_.endswith("JoblibLauncher") and par.n_jobs == 2
+    slurm = _compose(["experiment=table_rmse", "hydra/launcher=slurm", "trainer=gpu"])
+    lau = slurm.hydra.launcher
+    assert lau._target_.endswith("SlurmLauncher")
+    assert (lau.gpus_per_node, lau.tasks_per_node, lau.nodes) == (1, 1, 1)
+    assert OmegaConf.to_container(lau, resolve=False)["submitit_folder"] == "${hydra.sweep.dir}/.submitit/%j"
+    # each job its own folder under the sweep's
+    assert OmegaConf.to_container(slurm.hydra.sweep, resolve=False)["subdir"] == "${hydra.job.num}"
+    loc = _compose(["hydra/launcher=local"]).hydra.launcher
+    assert loc._target_.endswith("BasicLauncher")
+
+
+# ----------------------------------------------------------------------------- end to end
+ONE_JOB = {
+    "ablation_aug": ["backbone=pointnet2", "aug=none"],
+    "table_rmse": ["backbone=pointnet2", "experiment/table_rmse_cell=all_150"],
+    "sampling_study": ["backbone=pointnet2", "split=n50", "aug=all", "preset=cpu_sweep"],
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(ONE_JOB))
+def test_each_experiment_runs_one_job_end_to_end(tmp_path, sweep_cache, name):
+    sweep = tmp_path / "sweep"
+    r = _multirun(sweep, sweep_cache, [f"experiment={name}", *ONE_JOB[name], "++trainer.fast_dev_run=true"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    status = json.loads((sweep / "0" / "status.json").read_text())
+    assert status["status"] == "ok" and "test/loss" in status["metrics"]
+    assert not (sweep / "1").exists()  # narrowed to one job
+    write_report(sweep, experiments_dir=tmp_path / "experiments")
+    text = (tmp_path / "experiments" / name / "report.md").read_text() if name != "sampling_study" \
+        else (tmp_path / "experiments" / f"{name}_cpu_sweep" / "report.md").read_text()
+    title = {"ablation_aug": "Ablation", "table_rmse": "Table I", "sampling_study": "Table II"}[name]
+    assert title in text and "FAILED" not in text
+
+
+@pytest.mark.slow
+def test_joblib_launcher_runs_two_jobs_in_parallel(tmp_path, sweep_cache):
+    sweep = tmp_path / "sweep"
+    r = _multirun(sweep, sweep_cache, ["experiment=sampling_study", "preset=cpu_sweep", "backbone=pointnet2",
+                                       "split=n50", "aug=all,none", "hydra/launcher=parallel",
+                                       "hydra.launcher.n_jobs=2", "++trainer.fast_dev_run=true"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "Joblib" in r.stdout + r.stderr
+    for job in ("0", "1"):
+        assert json.loads((sweep / job / "status.json").read_text())["status"] == "ok"
+
+
+# ----------------------------------------------------------------------------- report
+@pytest.fixture(scope="module")
+def real_sweep(tmp_path_factory, sweep_cache):
+    """A real 4-job multirun, 3 epochs each: aug {all, none} x n_train {4, 50}; the two
+    n_train=50 jobs fail (the tiny cohort has 8 scans)."""
+    sweep = tmp_path_factory.mktemp("report") / "sweep"
+    r = _multirun(sweep, sweep_cache, ["experiment=sampling_study", "preset=cpu_sweep", "backbone=pointnet2",
+                                       "split=n50", "aug=all,none", "split.n_train=4,50",
+                                       "trainer.max_epochs=3"])
+    assert r.returncode == 1, r.stderr[-3000:]  # the sweep ran to its end and says jobs failed
+    assert "2 job(s) failed" in r.stderr
+    return sweep
+
+
+def test_report_writes_tables_and_plots_and_shows_failures(real_sweep, tmp_path, capsys):
+    rc = report_main([str(real_sweep), f"experiments={tmp_path / 'exp'}"])
+    assert rc == 0
+    for out in (real_sweep / "report", tmp_path / "exp" / "sampling_study_cpu_sweep"):
+        assert (out / "loss_curves.png").stat().st_size > 10_000
+        text = (out / "report.md").read_text()
+        assert "Table II" in text and "| PointNet++ |" in text
+        assert "4 samples" in text and "*0.94 / 1.41*" in text  # the paper beside
+        assert text.count("| FAILED |") == 2 and "split asks for 50 training scans" in text
+        assert "1 of 2 FAILED" in text
+    summary = json.loads((real_sweep / "report" / "summary.json").read_text())
+    ok = [j for j in summary["jobs"] if j["status"] == "ok"]
+    assert len(ok) == 2 and all(len(j["curves"]["val/loss"]) == 3 for j in ok)
+    assert all(0 < j["final"]["test/loss"] < 1 for j in ok)
+    assert "job 1 FAILED" in capsys.readouterr().err
+
+
+def test_report_marks_missing_and_silent_jobs(real_sweep, tmp_path):
+    sweep = tmp_path / "sweep"
+    shutil.copytree(real_sweep, sweep, ignore=shutil.ignore_patterns("report", "*.ckpt"))
+    shutil.rmtree(sweep / "3")                        # never started
+    (sweep / "2" / "status.json").unlink()            # died without a word ...
+    shutil.rmtree(sweep / "2" / "csv")
+    shutil.rmtree(sweep / "2" / "tensorboard")
+    jobs = {j.num: j for j in read_sweep(sweep)}
+    assert jobs[3].status == "missing" and jobs[2].status == "failed" and jobs[0].status == "ok"
+    write_report(sweep, name="t", experiments_dir=None)
+    text = (sweep / "report" / "report.md").read_text()
+    assert "| MISSING |" in text and "FAILED" in text
+    # the aug=none cell has no good job left: FAILED, not an empty cell
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ |"))
+    assert row.rstrip(" |").endswith("FAILED")
+
+
+def test_report_on_a_folder_that_is_no_multirun_is_one_clear_error(tmp_path, capsys):
+    assert report_main([str(tmp_path)]) == 1
+    assert "not a multirun directory" in capsys.readouterr().err
