@@ -66,8 +66,12 @@ def test_killed_mid_epoch_resumes_to_the_same_final_metrics(tmp_path, cache_dir)
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
 
-    proc = subprocess.Popen(_train_cmd(cache_dir, f"hydra.run.dir={run}"), cwd=REPO, env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Epoch 1 of the killed run sleeps 0.4 s per step (7 steps), so a kill 0.6 s after
+    # epoch 0's checkpoint lands inside it even on a loaded machine.
+    slow = ["+callbacks.slowdown._target_=tests.slowdown.SleepPerBatch",
+            "+callbacks.slowdown.seconds=0.4"]
+    proc = subprocess.Popen(_train_cmd(cache_dir, f"hydra.run.dir={run}", *slow), cwd=REPO,
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     last = run / "checkpoints" / "last.ckpt"
     deadline = time.time() + 240
     while not last.is_file() and proc.poll() is None and time.time() < deadline:
