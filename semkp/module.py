@@ -103,7 +103,21 @@ class KeypointModule(L.LightningModule):
         self.train_loss(loss.detach(), weight=batch["points"].shape[0])
         self.log("train/loss", self.train_loss, on_step=False, on_epoch=True, prog_bar=True,
                  batch_size=batch["points"].shape[0])
-        return loss
+        return loss + self._regularizer(batch["points"].shape[0])
+
+    def _regularizer(self, batch_size: int) -> torch.Tensor | float:
+        """A backbone's own training loss term (KPConv's deformable-kernel fitting and
+        repulsion losses, Thomas et al. 2019); 0 for backbones without one. Logged apart
+        so train/loss stays the paper's MSE."""
+        reg = getattr(self.net, "regularizer", None)
+        if reg is None:
+            return 0.0
+        r = reg()
+        if not r.requires_grad:  # rigid kernels: nothing to fit
+            return 0.0
+        self.log("train/regularizer", r.detach(), on_step=False, on_epoch=True,
+                 batch_size=batch_size)
+        return r
 
     def _save_last_good(self) -> str:
         """Checkpoint the state before this step (the weights the non-finite loss came

@@ -304,3 +304,29 @@ def test_overfits_one_scan_to_under_2cm():
             if rmse < 0.02:
                 break
     assert rmse < 0.02, f"argmax RMSE {rmse * 100:.1f} cm after {step} steps"
+
+
+def test_module_adds_the_deformable_regularizer_to_the_training_loss():
+    """KeypointModule's training loss is the MSE plus KPConv's deformation losses (only
+    when kernels are deformable); train/loss itself stays the MSE."""
+    import warnings
+    from functools import partial
+    from semkp.module import KeypointModule
+
+    pts = torch.from_numpy(np.stack([ellipsoid_cloud(256, (0.2, 0.08, 0.12), seed=s) for s in range(2)]))
+    batch = {"points": pts, "target": torch.rand(2, 256, 6), "nbrs": None, "name": ["a", "b"]}
+    for deformable in (False, True):
+        torch.manual_seed(0)
+        net = KPConvNet(out_channels=6, first_features=8, first_grid=0.03, num_levels=3,
+                        blocks=[1, 1, 1], max_neighbors=[16, 16, 16], deformable=deformable,
+                        deform_from_level=0)
+        module = KeypointModule(net, partial(torch.optim.SGD, lr=0.01), keypoint_names="abcdef")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # self.log outside a Trainer
+            total = module.training_step(batch, 0)
+        mse = torch.nn.functional.mse_loss(net(pts), batch["target"])
+        reg = net.regularizer()
+        if deformable:
+            assert reg.item() > 0 and total.item() == pytest.approx((mse + reg).item(), rel=1e-5)
+        else:
+            assert total.item() == pytest.approx(mse.item(), rel=1e-5)
