@@ -262,8 +262,15 @@ def _select(jobs: list[Job], **keys) -> list[Job]:
 
 
 def _epochs(jobs: list[Job]) -> str:
-    e = sorted({(j.config.get("trainer") or {}).get("max_epochs") for j in jobs} - {None})
-    return "/".join(str(x) for x in e)
+    """The epochs the jobs were set to run; a config value that is an interpolation (the
+    job's config.yaml is stored unresolved) is replaced by the epochs the job logged."""
+    e = set()
+    for j in jobs:
+        value = (j.config.get("trainer") or {}).get("max_epochs")
+        if isinstance(value, str) and "${" in value:
+            value = len(j.curves.get("val/loss", {})) or None
+        e.add(value)
+    return "/".join(str(x) for x in sorted(e - {None}))
 
 
 def table_rmse(jobs: list[Job]) -> str:
