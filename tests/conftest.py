@@ -11,6 +11,13 @@ import pytest
 from semkp import io
 
 
+#: Overrides that shrink the real train config to the tiny synthetic preset (8 + 4 scans
+#: of 2048 points) and a narrow PointNet++; each test file adds what it needs.
+TINY_DATA = ["synthetic@data.source.generator=tiny", "data.num_workers=0",
+             "data.batch_size=2", "data.train_points=1024"]
+TINY_PN2 = ["backbone.npoint=[256,64,16,8]", "backbone.width=0.25"]
+
+
 def sphere_points(n: int, seed: int = 0, radius: float = 1.0) -> np.ndarray:
     """n points uniformly on a sphere of the given radius, (n, 3) float64."""
     p = np.random.default_rng(seed).normal(size=(n, 3))

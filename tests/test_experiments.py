@@ -19,17 +19,14 @@ from omegaconf import OmegaConf
 
 from semkp.cli import CONF_DIR
 from semkp.report import main as report_main, read_sweep, write_report
+from tests.conftest import TINY_DATA, TINY_PN2
 
 REPO = Path(__file__).resolve().parent.parent
 
 TINY = [
-    "synthetic@data.source.generator=tiny",
-    "data.num_workers=0",
-    "data.batch_size=2",
-    "data.train_points=1024",
+    *TINY_DATA,
     "trainer.log_every_n_steps=1",
-    "backbone.npoint=[256,64,16,8]",
-    "backbone.width=0.25",
+    *TINY_PN2,
     "model.image_every_n_epochs=0",
     "split.n_train=4",          # the tiny training cohort has 8 scans (n50 etc. ask for more)
 ]

@@ -20,15 +20,15 @@ from semkp.errors import SemkpError
 from semkp.keypoints import confidence, extract_keypoints, refined_keypoints
 from semkp.predict import load_model, main, predict_path, read_points
 from semkp.scan import CATTLE
+from tests.conftest import TINY_DATA, TINY_PN2
 
 REPO = Path(__file__).resolve().parent.parent
 MARKER_VERTICES = 42  # semkp.viz.marker_points' default sphere
 
 TINY_TRAIN = [
-    "synthetic@data.source.generator=tiny", "data.num_workers=0", "data.batch_size=2",
-    "data.train_points=1024", "trainer.max_epochs=2", "~logger", "~callbacks.lr_monitor",
+    *TINY_DATA, "trainer.max_epochs=2", "~logger", "~callbacks.lr_monitor",
     "+trainer.enable_progress_bar=false", "trainer.enable_model_summary=false",
-    "backbone=pointnet2", "backbone.npoint=[256,64,16,8]", "backbone.width=0.25",
+    "backbone=pointnet2", *TINY_PN2,
 ]
 _SESSION: dict = {}
 

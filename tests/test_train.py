@@ -13,20 +13,14 @@ from hydra import compose, initialize_config_dir
 
 from semkp.cli import CONF_DIR
 from semkp.train import train
+from tests.conftest import TINY_DATA, TINY_PN2
 
 REPO = Path(__file__).resolve().parent.parent
 
 # Small but real: tiny synthetic cohorts, few points, narrow nets.
-TINY = [
-    "synthetic@data.source.generator=tiny",
-    "data.num_workers=0",
-    "data.batch_size=2",
-    "data.train_points=1024",
-    "trainer.max_epochs=2",
-    "trainer.log_every_n_steps=1",
-]
+TINY = [*TINY_DATA, "trainer.max_epochs=2", "trainer.log_every_n_steps=1"]
 BACKBONE = {
-    "pointnet2": ["backbone=pointnet2", "backbone.npoint=[256,64,16,8]", "backbone.width=0.25"],
+    "pointnet2": ["backbone=pointnet2", *TINY_PN2],
     "kpconv": ["backbone=kpconv", "backbone.first_features=16", "backbone.first_grid=0.04"],
 }
 
