@@ -1,4 +1,4 @@
-"""`python -m semkp.report DIR [name=NAME] [experiments=PATH|none]`: tables and plots of a sweep.
+"""`python -m semkp.report DIR [DIR ...] [name=NAME] [experiments=PATH|none]`: tables and plots of sweeps.
 
 DIR is a Hydra multirun directory of `semkp.train` (conf/experiment/*.yaml): a
 `multirun.yaml` and one folder per job holding `.hydra/{overrides,hydra,config}.yaml`,
@@ -21,6 +21,11 @@ whose jobs all failed reads FAILED, one never started MISSING: never a silent ga
 NAME is the experiment's `task_name` (ablation_aug, table_rmse, sampling_study), with
 `_<preset>` appended unless the preset is `paper` (so the cpu and paper runs do not
 overwrite each other).
+
+Several DIRs make one report (written to DIR1/../report_NAME/): seeds or cells added
+later in another multirun, or Table I from an ablation_aug sweep (its aug=none and
+aug=all jobs are table_rmse's none_50 and all_50 runs) plus a table_rmse sweep of the
+150-epoch column alone (`experiment/table_rmse_cell=all_150`).
 """
 from __future__ import annotations
 
@@ -63,6 +68,7 @@ class Job:
     choices: dict[str, str]
     config: dict
     status: str = "failed"            # ok | failed | incomplete | missing
+    sweep: str = ""                   # the multirun folder's name, when a report reads several
     error: str = ""
     final: dict[str, float] = field(default_factory=dict)   # test/..., val/kp_rmse_best, ...
     curves: dict[str, dict[int, float]] = field(default_factory=dict)  # key -> {epoch: value}
@@ -70,6 +76,14 @@ class Job:
     @property
     def seed(self):
         return self.config.get("seed")
+
+    @property
+    def task(self) -> str:
+        return str(self.config.get("task_name") or "")
+
+    @property
+    def label(self) -> str:
+        return f"{self.sweep}/{self.num}" if self.sweep else str(self.num)
 
     def get(self, key: str, default=None):
         return self.choices.get(key, default)
@@ -227,6 +241,56 @@ def read_sweep(sweep_dir: str | Path) -> list[Job]:
     return jobs
 
 
+def _epochs_of(job: Job) -> int | None:
+    """The epochs a job was set to run (its logged epochs when the config holds an
+    interpolation, as a job's stored config.yaml is unresolved)."""
+    value = (job.config.get("trainer") or {}).get("max_epochs")
+    if isinstance(value, str) and "${" in value:
+        value = len(job.curves.get("val/loss", {})) or None
+    return value if isinstance(value, int) else None
+
+
+def derive_cell(job: Job) -> str | None:
+    """The Table I column a job of another sweep fills, from its aug and epochs: an
+    ablation_aug job with aug=none (all) at the sweep's short epochs is the very run
+    of table_rmse's none_50 (all_50) cell (the composed configs differ only in
+    task_name and tags). None when it fills no column."""
+    aug = job.get("aug")
+    epochs = _epochs_of(job)
+    if aug not in ("none", "all") or epochs is None:
+        return None
+    lengths = job.config.get("sweep_epochs") or {}
+    short, long_ = lengths.get("short", 50), lengths.get("long", 150)
+    if epochs == short:
+        return f"{aug}_50"
+    if epochs == long_ and aug == "all":
+        return "all_150"
+    return None
+
+
+def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
+    """The jobs of one or several multiruns, each tagged with its folder's name when
+    there are several. When one of them is a table_rmse sweep, the jobs of the others
+    that run one of Table I's settings (derive_cell) join its table: so Table I's
+    first two columns can come from an ablation_aug sweep, and only the 150-epoch
+    column needs its own runs."""
+    dirs = [Path(d) for d in sweep_dirs]
+    if len({d.resolve() for d in dirs}) != len(dirs):
+        raise SemkpError("a multirun directory is named twice", dirs[0])
+    jobs: list[Job] = []
+    for d in dirs:
+        sweep_jobs = read_sweep(d)
+        if len(dirs) > 1:
+            for j in sweep_jobs:
+                j.sweep = d.name
+        jobs += sweep_jobs
+    if len(dirs) > 1 and any(j.task == "table_rmse" for j in jobs):
+        for j in jobs:
+            if CELL_KEY not in j.choices and (cell := derive_cell(j)):
+                j.choices[CELL_KEY] = cell
+    return jobs
+
+
 # ----------------------------------------------------------------------------- numbers
 def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     if not values:
@@ -264,12 +328,7 @@ def _select(jobs: list[Job], **keys) -> list[Job]:
 def _epochs(jobs: list[Job]) -> str:
     """The epochs the jobs were set to run; a config value that is an interpolation (the
     job's config.yaml is stored unresolved) is replaced by the epochs the job logged."""
-    e = set()
-    for j in jobs:
-        value = (j.config.get("trainer") or {}).get("max_epochs")
-        if isinstance(value, str) and "${" in value:
-            value = len(j.curves.get("val/loss", {})) or None
-        e.add(value)
+    e = {_epochs_of(j) for j in jobs}
     return "/".join(str(x) for x in sorted(e - {None}))
 
 
@@ -286,7 +345,7 @@ def table_rmse(jobs: list[Job]) -> str:
     for b in backbones:
         if b in PAPER_TABLE_I:
             rows.append(f"| *paper, {BACKBONE_NAMES[b]}* (50 / 50 / 150 epochs, real cattle) | "
-                        + " | ".join(f"*{PAPER_TABLE_I[b].get(c, '')}*" for c in cells) + " |")
+                        + " | ".join(f"*{PAPER_TABLE_I[b][c]:.2f}*" if c in PAPER_TABLE_I[b] else "" for c in cells) + " |")
     return ("### Table I: keypoint RMSE on the test cohort (cm)\n\n"
             "Best checkpoint (by val/kp_rmse), argmax of each heat channel.\n\n" + "\n".join(rows))
 
@@ -345,12 +404,13 @@ def table_jobs(jobs: list[Job]) -> str:
             + "`; below, each job's own.\n",
             "| job | overrides | status | epochs run | test/loss x1e-3 | test/kp_rmse cm | val/kp_rmse_best cm | error |",
             "|---|---|---|---|---|---|---|---|"]
-    for j in sorted(jobs, key=lambda j: j.num):
+    sweeps = list(dict.fromkeys(j.sweep for j in jobs))
+    for j in sorted(jobs, key=lambda j: (sweeps.index(j.sweep), j.num)):
         f = lambda k, s=1.0: f"{j.final[k] * s:.3f}" if k in j.final else ""
         ran = len(j.curves.get("val/loss", {})) or ""
         status = j.status.upper() if j.status != "ok" else "ok"
         err = j.error.replace("|", "\\|")
-        rows.append(f"| {j.num} | `{' '.join(o for o in j.overrides if o not in common)}` | {status} | {ran} | {f('test/loss', 1e3)} | "
+        rows.append(f"| {j.label} | `{' '.join(o for o in j.overrides if o not in common)}` | {status} | {ran} | {f('test/loss', 1e3)} | "
                     f"{f('test/kp_rmse')} | {f('val/kp_rmse_best')} | {err} |")
     return "### Jobs\n\n" + "\n".join(rows)
 
@@ -358,6 +418,8 @@ def table_jobs(jobs: list[Job]) -> str:
 # ----------------------------------------------------------------------------- plot
 def _line_key(jobs: list[Job]) -> list[str]:
     """The choices that vary across jobs, besides backbone and seed: one line per value."""
+    if len({j.get(CELL_KEY) for j in jobs}) > 1:
+        return [CELL_KEY]  # a Table I column fixes its aug: no aug x cell product
     keys = []
     for k in ("aug", "split", CELL_KEY):
         if len({j.get(k) for j in jobs}) > 1:
@@ -430,28 +492,55 @@ def experiment_name(jobs: list[Job], sweep_dir: Path) -> str:
     return task if preset in (None, "paper") else f"{task}_{preset}"
 
 
-def render(jobs: list[Job], sweep_dir: Path, name: str) -> str:
+def _focus(jobs: list[Job]) -> dict[str, list[Job]]:
+    """Which tables the jobs make, each with the jobs it reads."""
+    tasks = {j.task for j in jobs} - {""}
+    of_task = lambda t: [j for j in jobs if j.task == t] if t in tasks else jobs
+    splits, augs = {j.get("split") for j in jobs}, {j.get("aug") for j in jobs}
+    out: dict[str, list[Job]] = {}
+    if "table_rmse" in tasks or any(j.get(CELL_KEY) for j in jobs):
+        out["table_rmse"] = [j for j in jobs if j.get(CELL_KEY)]
+    if "sampling_study" in tasks or (not tasks and len(splits) > 1 and splits & {"n200", "n100", "n50"}):
+        out["sampling_study"] = of_task("sampling_study")
+    if "ablation_aug" in tasks or (not out and len(augs) > 1):
+        out["ablation_aug"] = of_task("ablation_aug")
+    return out
+
+
+def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
+    where = ", ".join(f"`{d}`" for d in sweep_dirs)
     parts = [f"# {name}\n",
-             f"Sweep: `{sweep_dir}`; {len(jobs)} jobs: "
+             f"Sweep{'s' if len(sweep_dirs) > 1 else ''}: {where}; {len(jobs)} jobs: "
              + ", ".join(f"{sum(j.status == s for j in jobs)} {s}" for s in ("ok", "failed", "incomplete", "missing")
                          if any(j.status == s for j in jobs)) + ".",
              "Loss curves: `loss_curves.png`.\n"]
-    task = next((j.config.get("task_name") for j in jobs if j.config.get("task_name")), "")
-    splits, augs = {j.get("split") for j in jobs}, {j.get("aug") for j in jobs}
-    cell = task == "table_rmse" or any(j.get(CELL_KEY) for j in jobs)
-    sampling = task == "sampling_study" or (len(splits) > 1 and splits & {"n200", "n100", "n50"})
-    if cell:
-        parts.append(table_rmse(jobs))
-    if sampling:
-        parts.append(table_sampling(jobs))
-    if task == "ablation_aug" or (len(augs) > 1 and not cell and not sampling):
-        parts.append(table_ablation(jobs))
+    focus = _focus(jobs)
+    if "table_rmse" in focus:
+        parts.append(table_rmse(focus["table_rmse"]))
+        borrowed = sorted({j.sweep for j in focus["table_rmse"] if j.task != "table_rmse" and j.sweep})
+        if borrowed:
+            parts.append("Columns filled by the runs of " + ", ".join(f"`{b}`" for b in borrowed)
+                         + " (same configuration as the table_rmse cell, task_name and tags aside); "
+                         "the Jobs table names each job's sweep.")
+    if "sampling_study" in focus:
+        parts.append(table_sampling(focus["sampling_study"]))
+    if "ablation_aug" in focus:
+        parts.append(table_ablation(focus["ablation_aug"]))
     parts.append(table_jobs(jobs))
     return "\n\n".join(parts) + "\n"
 
 
+def plotted_jobs(jobs: list[Job]) -> list[Job]:
+    """The jobs of the figure: Table I's when several sweeps make one (a line per
+    column), else every job."""
+    focus = _focus(jobs)
+    if len({j.sweep for j in jobs}) > 1 and "table_rmse" in focus:
+        return focus["table_rmse"]
+    return jobs
+
+
 def _summary(jobs: list[Job]) -> dict:
-    return {"jobs": [{"num": j.num, "dir": str(j.dir), "overrides": j.overrides, "status": j.status,
+    return {"jobs": [{"num": j.num, "sweep": j.sweep, "dir": str(j.dir), "overrides": j.overrides, "status": j.status,
                       "error": j.error, "seed": j.seed,
                       "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY) if j.get(k)},
                       "final": j.final,
@@ -459,18 +548,30 @@ def _summary(jobs: list[Job]) -> dict:
                      for j in jobs]}
 
 
-def write_report(sweep_dir: str | Path, name: str | None = None,
+def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = None,
                  experiments_dir: str | Path | None = "experiments") -> list[Path]:
-    """Write the report to SWEEP/report/ and (unless None) EXPERIMENTS/NAME/; returns the files."""
+    """Write the report of one multirun to SWEEP/report/, of several to
+    PARENT/report_NAME/ (PARENT: the first one's parent), and (unless None) to
+    EXPERIMENTS/NAME/; returns the files."""
     from semkp.io import atomic_path
     from semkp.viz import save_figure
 
-    sweep_dir = Path(sweep_dir)
-    jobs = read_sweep(sweep_dir)
-    name = name or experiment_name(jobs, sweep_dir)
-    text = render(jobs, sweep_dir, name)
+    dirs = [Path(d) for d in (sweep_dirs if isinstance(sweep_dirs, (list, tuple)) else [sweep_dirs])]
+    if not dirs:
+        raise SemkpError("no multirun directory given", ".")
+    jobs = read_sweeps(dirs)
+    if name is None:
+        if len(dirs) == 1:
+            name = experiment_name(jobs, dirs[0])
+        else:  # several: Table I's name when they make one, else the tasks joined
+            tasks = {j.task for j in jobs} - {""}
+            first = next((j for j in jobs if j.task == "table_rmse"), jobs[0])
+            name = experiment_name([first], dirs[0]) if "table_rmse" in tasks else \
+                "+".join(experiment_name([j for j in jobs if j.sweep == d.name], d) for d in dirs)
+    text = render(jobs, dirs, name)
     summary = json.dumps(_summary(jobs), indent=1)
-    outs = [sweep_dir / "report"] + ([Path(experiments_dir) / name] if experiments_dir else [])
+    here = dirs[0] / "report" if len(dirs) == 1 else dirs[0].parent / f"report_{name}"
+    outs = [here] + ([Path(experiments_dir) / name] if experiments_dir else [])
     written = []
     for out in outs:
         out.mkdir(parents=True, exist_ok=True)
@@ -478,29 +579,30 @@ def write_report(sweep_dir: str | Path, name: str | None = None,
             with atomic_path(out / fname) as tmp:
                 Path(tmp).write_text(content)
             written.append(out / fname)
-        save_figure(loss_figure(jobs, name), out / "loss_curves.png")
+        save_figure(loss_figure(plotted_jobs(jobs), name), out / "loss_curves.png")
         written.append(out / "loss_curves.png")
     return written
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: python -m semkp.report MULTIRUN_DIR [name=NAME] [experiments=PATH|none]"
+    usage = "usage: python -m semkp.report MULTIRUN_DIR [MULTIRUN_DIR ...] [name=NAME] [experiments=PATH|none]"
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
     dirs = [a for a in argv if "=" not in a]
-    if len(dirs) != 1 or set(opts) - {"name", "experiments"} or "-h" in argv or "--help" in argv:
+    if not dirs or set(opts) - {"name", "experiments"} or "-h" in argv or "--help" in argv:
         print(usage, file=sys.stderr)
         return 2
     exp = opts.get("experiments", "experiments")
     try:
-        files = write_report(dirs[0], opts.get("name"), None if exp in ("", "none", "null") else exp)
+        files = write_report(dirs, opts.get("name"), None if exp in ("", "none", "null") else exp)
     except SemkpError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     jobs = json.loads(files[1].read_text())["jobs"]
     bad = [j for j in jobs if j["status"] != "ok"]
     for j in bad:
-        print(f"job {j['num']} {j['status'].upper()}: {' '.join(j['overrides'])}: {j['error']}", file=sys.stderr)
+        label = f"{Path(j['dir']).parent.name}/{j['num']}" if len(dirs) > 1 else j["num"]
+        print(f"job {label} {j['status'].upper()}: {' '.join(j['overrides'])}: {j['error']}", file=sys.stderr)
     print(f"report: {', '.join(str(f.parent) for f in files[::3])} ({len(jobs) - len(bad)} of {len(jobs)} jobs ok)")
     return 0
 

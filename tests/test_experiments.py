@@ -194,3 +194,58 @@ def test_report_marks_missing_and_silent_jobs(real_sweep, tmp_path):
 def test_report_on_a_folder_that_is_no_multirun_is_one_clear_error(tmp_path, capsys):
     assert report_main([str(tmp_path)]) == 1
     assert "not a multirun directory" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- several sweeps
+def _fake_job(folder: Path, task: str, choices: dict, overrides: list[str], epochs: int,
+              max_epochs, test_rmse: float, sweep_epochs=(30, 90)):
+    """A job folder as semkp.train leaves it (hand-made, so the numbers are known)."""
+    import yaml
+    (folder / ".hydra").mkdir(parents=True)
+    (folder / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    (folder / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(
+        {"hydra": {"runtime": {"choices": {"preset": "cpu_sweep", **choices}}}}))
+    (folder / ".hydra" / "config.yaml").write_text(yaml.safe_dump(
+        {"task_name": task, "seed": 1, "trainer": {"max_epochs": max_epochs},
+         "sweep_epochs": {"short": sweep_epochs[0], "long": sweep_epochs[1]}}))
+    (folder / "csv").mkdir()
+    rows = ["epoch,step,train/loss,val/loss,val/kp_rmse"] + \
+        [f"{e},{e},{0.01 / (e + 1)},{0.02 / (e + 1)},{20.0 / (e + 1)}" for e in range(epochs)]
+    (folder / "csv" / "metrics.csv").write_text("\n".join(rows) + "\n")
+    (folder / "status.json").write_text(json.dumps(
+        {"status": "ok", "metrics": {"test/kp_rmse": test_rmse, "test/loss": 0.002}}))
+
+
+def test_report_of_two_sweeps_builds_table_one_from_the_ablation_and_the_long_column(tmp_path, capsys):
+    abl, long_ = tmp_path / "multiruns" / "ablation", tmp_path / "multiruns" / "all_150"
+    rmse = {"none": 9.0, "flip": 8.0, "all": 7.0}
+    for i, aug in enumerate(rmse):   # config.yaml holds the interpolation, as semkp.train writes it
+        _fake_job(abl / str(i), "ablation_aug", {"backbone": "pointnet2", "aug": aug},
+                  [f"aug={aug}", "backbone=pointnet2"], 30, "${oc.select:sweep_epochs.short,50}", rmse[aug])
+    _fake_job(long_ / "0", "table_rmse",
+              {"backbone": "pointnet2", "aug": "all", "experiment/table_rmse_cell": "all_150"},
+              ["experiment/table_rmse_cell=all_150", "backbone=pointnet2"], 90,
+              "${oc.select:sweep_epochs.long,150}", 6.5)
+    rc = report_main([str(abl), str(long_), f"experiments={tmp_path / 'exp'}"])
+    assert rc == 0, capsys.readouterr().err
+    out = tmp_path / "multiruns" / "report_table_rmse_cpu_sweep"
+    text = (out / "report.md").read_text()
+    assert text == (tmp_path / "exp" / "table_rmse_cpu_sweep" / "report.md").read_text()
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ |"))
+    assert row == "| PointNet++ | 9.00 | 7.00 | 6.50 |"      # none_50, all_50 from the ablation; all_150
+    assert "no augmentation, 30 epochs | augmentation, 30 epochs | augmentation, 90 epochs" in text
+    assert "| *7.02* | *5.76* | *5.60* |" in text
+    assert "Columns filled by the runs of `ablation`" in text
+    assert "| ablation/1 |" in text and "| all_150/0 |" in text   # every job listed, flip too
+    assert (out / "loss_curves.png").stat().st_size > 10_000
+    # a single ablation sweep makes no Table I of its own
+    write_report(abl, name="abl", experiments_dir=None)
+    alone = (abl / "report" / "report.md").read_text()
+    assert "Table I" not in alone and "### Ablation" in alone
+
+
+def test_report_refuses_the_same_sweep_twice(tmp_path, capsys):
+    _fake_job(tmp_path / "s" / "0", "ablation_aug", {"backbone": "pointnet2", "aug": "none"},
+              ["aug=none"], 2, 2, 9.0)
+    assert report_main([str(tmp_path / "s"), str(tmp_path / "s")]) == 1
+    assert "named twice" in capsys.readouterr().err
