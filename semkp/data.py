@@ -262,7 +262,8 @@ class KeypointDataModule(L.LightningDataModule):
                  target: Mapping | None = None, keypoints: Mapping | None = None,
                  batch_size: int = 4, eval_batch_size: int | None = None,
                  train_points: int | None = 16384, num_workers: int = 0, seed: int = 0,
-                 pin_memory: bool = False, precompute: Callable | None = None):
+                 pin_memory: bool = False, precompute: Callable | None = None,
+                 test_curve: int = 0):
         super().__init__()
         self.source = _plain(source) or {}
         self.split = {"n_train": None, "val_fraction": 0.1, "seed": 0, **(_plain(split) or {})}
@@ -275,6 +276,12 @@ class KeypointDataModule(L.LightningDataModule):
         self.num_workers = int(num_workers)
         self.seed = int(seed)
         self.pin_memory = bool(pin_memory)
+        self.test_curve = int(test_curve)
+        if self.test_curve < -1:
+            raise SemkpError(f"data.test_curve = {test_curve}: expected 0 (off), -1 (every test "
+                             "scan) or the number of test scans evaluated each epoch")
+        #: What each validation loader holds, by Lightning's dataloader_idx (see val_dataloader).
+        self.val_loader_names: list[str] = []
         self.collate = Collate(_as_object(precompute))
         self.files: dict[str, list[Path]] = {}
         self.datasets: dict[str, ScanDataset] = {}
@@ -329,6 +336,11 @@ class KeypointDataModule(L.LightningDataModule):
             "val": ScanDataset(val, **common),
             "test": ScanDataset(test, **common),
         }
+        if self.test_curve:  # a fixed, evenly spread part of the test cohort, every epoch
+            n = len(test) if self.test_curve == -1 else min(self.test_curve, len(test))
+            pick = np.unique(np.linspace(0, len(test) - 1, n).round().astype(int)) if n else []
+            self.files["test_curve"] = [test[i] for i in pick]
+            self.datasets["test_curve"] = ScanDataset(self.files["test_curve"], **common)
 
     # -- epochs
     def set_epoch(self, epoch: int) -> None:
@@ -351,11 +363,17 @@ class KeypointDataModule(L.LightningDataModule):
             self._train_sampler.set_epoch(self.trainer.current_epoch)
         return self._loader(ds, self.batch_size, self._train_sampler)
 
-    def val_dataloader(self) -> DataLoader:
-        ds = self._dataset("val")
-        if len(ds) == 0:
-            return []  # val_fraction 0: Lightning skips validation
-        return self._loader(ds, self.eval_batch_size, None)
+    def val_dataloader(self) -> DataLoader | list[DataLoader]:
+        """The validation scans; with `test_curve` also part of the test cohort as a
+        second loader (the paper's figure plots the test loss per epoch). The test scans
+        only ever give `test_curve/*` curves: checkpoints are chosen on `val/*` alone."""
+        names = [n for n in ("val", "test_curve") if n in self.datasets or n == "val"]
+        names = [n for n in names if len(self._dataset(n))]
+        self.val_loader_names = names
+        if not names:
+            return []  # val_fraction 0 and no test curve: Lightning skips validation
+        loaders = [self._loader(self._dataset(n), self.eval_batch_size, None) for n in names]
+        return loaders[0] if names == ["val"] else loaders
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self._dataset("test"), self.eval_batch_size, None)

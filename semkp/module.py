@@ -82,6 +82,9 @@ class KeypointModule(L.LightningModule):
         self.val_kp = KeypointError(m, pck_cm)
         self.test_kp = KeypointError(m, pck_cm)
         self.val_kp_best = MinMetric()
+        # the test cohort's curve per epoch (data.test_curve): never used to pick a model
+        self.test_curve_loss = MeanMetric()
+        self.test_curve_kp = KeypointError(m, pck_cm)
         self._image_batch = None
         self._resume_best: float | None = None
 
@@ -163,16 +166,31 @@ class KeypointModule(L.LightningModule):
             set_rng_states(checkpoint["semkp_rng_states"])
         self._resume_best = checkpoint.get("semkp_val_kp_rmse_best")
 
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
+    def _val_loader_name(self, dataloader_idx: int) -> str:
+        names = getattr(self.trainer.datamodule, "val_loader_names", None) if self._trainer else None
+        return names[dataloader_idx] if names else "val"
+
+    def validation_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
         heat, loss = self._step(batch)
         b = batch["points"].shape[0]
+        if self._val_loader_name(dataloader_idx) == "test_curve":
+            self.test_curve_loss(loss, weight=b)
+            self.test_curve_kp.update(heat, batch["points"], batch["keypoints"])
+            self.log("test_curve/loss", self.test_curve_loss, on_step=False, on_epoch=True,
+                     batch_size=b, add_dataloader_idx=False)
+            return
         self.val_loss(loss, weight=b)
         self.val_kp.update(heat, batch["points"], batch["keypoints"])
-        self.log("val/loss", self.val_loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=b)
+        self.log("val/loss", self.val_loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=b,
+                 add_dataloader_idx=False)
         if batch_idx == 0:
             self._image_batch = (batch, heat.detach())
 
     def on_validation_epoch_end(self) -> None:
+        if "test_curve" in (getattr(self.trainer.datamodule, "val_loader_names", None) or []):
+            res = self.test_curve_kp.compute()
+            self.test_curve_kp.reset()
+            self.log("test_curve/kp_rmse", res["kp_rmse"])
         res = self._log_keypoint_metrics("val", self.val_kp)
         self.val_kp_best(res["kp_rmse"])
         self.log("val/kp_rmse_best", self.val_kp_best.compute(), sync_dist=False, prog_bar=True)

@@ -56,7 +56,7 @@ AUG_ORDER = ["none", "calibration", "dropout", "scale", "flip", "shear_forward",
 SPLIT_ORDER = ["full", "n200", "n100", "n50"]
 CELL_ORDER = ["none_50", "all_50", "all_150"]
 CELL_KEY = "experiment/table_rmse_cell"
-CURVES = ("train/loss", "val/loss", "val/kp_rmse")
+CURVES = ("train/loss", "val/loss", "val/kp_rmse", "test_curve/loss")
 
 
 @dataclass
@@ -428,8 +428,15 @@ def _line_key(jobs: list[Job]) -> list[str]:
 
 
 def loss_figure(jobs: list[Job], title: str = ""):
-    """Train (dashed) and val (solid) loss per epoch, log y, a panel per backbone."""
+    """Train (dashed) and test (solid) loss per epoch, log y, a panel per backbone, as in
+    the paper's figure, when the runs logged a test curve (data.test_curve); else the
+    validation loss is the solid line. With a test curve the validation loss is dotted."""
     from semkp.viz import plt
+
+    has_test_curve = any(j.curves.get("test_curve/loss") for j in jobs)
+    styles = (("train/loss", "--", 1.4), ("test_curve/loss", "-", 1.4), ("val/loss", ":", 1.0)) \
+        if has_test_curve else (("train/loss", "--", 1.4), ("val/loss", "-", 1.4))
+    solid = styles[1][0]
 
     backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
     keys = _line_key(jobs)
@@ -447,7 +454,7 @@ def loss_figure(jobs: list[Job], title: str = ""):
             bad = sum(j.status != "ok" for j in sel)
             if bad:
                 name += f" ({bad} of {len(sel)} FAILED)"
-            for key, style in (("train/loss", "--"), ("val/loss", "-")):
+            for key, style, lw in styles:
                 series = [j.curves.get(key, {}) for j in sel if j.curves.get(key)]
                 if not series:
                     continue
@@ -455,8 +462,8 @@ def loss_figure(jobs: list[Job], title: str = ""):
                 m = np.array([[s.get(e, np.nan) for e in epochs] for s in series])
                 x = np.asarray(epochs) + 1
                 mean = np.nanmean(m, axis=0)
-                ax.plot(x, mean, style, color=colors[i % len(colors)], lw=1.4,
-                        label=name if key == "val/loss" or not any(j.curves.get("val/loss") for j in sel) else None)
+                ax.plot(x, mean, style, color=colors[i % len(colors)], lw=lw,
+                        label=name if key == solid or not any(j.curves.get(solid) for j in sel) else None)
                 if len(series) > 1:
                     ax.fill_between(x, np.nanmin(m, axis=0), np.nanmax(m, axis=0),
                                     color=colors[i % len(colors)], alpha=0.15, lw=0)
@@ -474,8 +481,10 @@ def loss_figure(jobs: list[Job], title: str = ""):
         ax.set_title(BACKBONE_NAMES.get(b, b))
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7)
-    fig.suptitle((title + "\n" if title else "") + "train (dashed), validation (solid), "
-                 "test with the best checkpoint (star); band: min..max over seeds", fontsize=9)
+    lines = "train (dashed), test (solid), validation (dotted)" if has_test_curve else \
+        "train (dashed), validation (solid)"
+    fig.suptitle((title + "\n" if title else "") + lines + ", whole test cohort with the best "
+                 "checkpoint (star); band: min..max over seeds", fontsize=9)
     fig.tight_layout()
     return fig
 

@@ -68,6 +68,35 @@ def test_two_epochs_write_curves_checkpoints_and_config(tmp_path, cache_dir):
     assert metrics["val/kp_rmse_best"] <= metrics["val/kp_rmse"] + 1e-6
 
 
+def test_test_curve_is_the_test_loss_per_epoch_and_never_picks_the_checkpoint(tmp_path, cache_dir):
+    """data.test_curve=-1 evaluates every test scan after each epoch (the paper's figure).
+    With one epoch the best checkpoint is that epoch's, so the final test loss must equal
+    the curve's only point; the checkpoint is still chosen on val/kp_rmse."""
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=1", "data.test_curve=-1"])
+    metrics = train(cfg)
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "csv" / "metrics.csv")))
+    curve = [float(r["test_curve/loss"]) for r in rows if r.get("test_curve/loss")]
+    assert len(curve) == 1
+    assert curve[0] == pytest.approx(metrics["test/loss"], rel=1e-5)
+    assert any(r.get("test_curve/kp_rmse") for r in rows)
+    assert not any(k.startswith(("val/loss/", "test_curve/loss/")) for k in rows[0])  # no loader suffixes
+    assert cfg.callbacks.model_checkpoint.monitor == "val/kp_rmse"
+
+
+def test_test_curve_takes_an_even_spread_of_the_test_cohort(tmp_path, cache_dir):
+    from hydra.utils import instantiate
+    from semkp.errors import SemkpError
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "data.test_curve=2", "data.num_workers=0"])
+    dm = instantiate(cfg.data)
+    dm.setup()
+    test = dm.files["test"]
+    assert dm.files["test_curve"] == [test[0], test[-1]]
+    assert len(dm.val_dataloader()) == 2 and dm.val_loader_names == ["val", "test_curve"]
+    with pytest.raises(SemkpError, match="data.test_curve = -3"):
+        instantiate(cfg.data, _partial_=True)(test_curve=-3)  # as semkp.train builds it
+
+
 def test_bad_checkpoint_path_is_one_clear_error(tmp_path, cache_dir):
     from semkp.errors import SemkpError
     cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "ckpt_path=last"])

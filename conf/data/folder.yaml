@@ -19,3 +19,5 @@ train_points: 16384     # points drawn per training scan after augmentation (see
 num_workers: 2
 seed: ${oc.select:seed,0}
 pin_memory: false
+test_curve: 0           # test scans also evaluated every epoch (curve test_curve/loss, the
+                        # paper's figure); 0 off, -1 every one; never used to pick a checkpoint

@@ -20,3 +20,5 @@ train_points: 16384
 num_workers: 2
 seed: ${oc.select:seed,0}
 pin_memory: false
+test_curve: 0           # test scans also evaluated every epoch (curve test_curve/loss, the
+                        # paper's figure); 0 off, -1 every one; never used to pick a checkpoint

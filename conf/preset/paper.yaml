@@ -6,5 +6,6 @@ defaults:
 data:
   batch_size: 1
   train_points: 20000
+  test_curve: -1      # the paper's figure: test loss per epoch, every test scan
 trainer:
   max_epochs: 50
