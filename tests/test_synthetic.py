@@ -5,6 +5,11 @@ seconds); the file-level checks on the tiny preset with a couple of scans.
 """
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -258,14 +263,53 @@ def test_killed_generation_never_looks_complete(tmp_path, monkeypatch):
 
     def dies(cfg, root, **kw):
         (root / "train" / "clouds").mkdir(parents=True)
-        (root / "train" / "clouds" / "half.ply").write_bytes(b"ply")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cache, "generate_dataset", dies)
     with pytest.raises(KeyboardInterrupt):
         ensure_synthetic(g, tmp_path, progress=False, log=lambda s: None)
     assert not (tmp_path / g.digest()).exists()
-    assert list(tmp_path.iterdir()) == []
+    # what it wrote stays, under this process's partial name, for the next call to resume
+    assert [p.name for p in tmp_path.iterdir()] == [f".{g.digest()}.partial-{os.getpid()}"]
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_killed_generation_is_resumed_to_the_same_bytes(tmp_path):
+    """A generation killed after a scan and a half goes on from the scans it finished
+    (kept, not redone), drops its dead writer's temp files and ends with the bytes of an
+    uninterrupted run; dead partial folders of other configs are removed."""
+    g = tiny(train=2, test=1)
+    fresh = ensure_synthetic(g, tmp_path / "fresh", progress=False, log=lambda s: None)
+    cache = tmp_path / "killed"
+    partial = cache / f".{g.digest()}.partial-{_dead_pid()}"
+    shutil.copytree(fresh, partial)
+    (partial / "synthetic.json").unlink()                          # never finished
+    shutil.rmtree(partial / "test")                                # never started
+    for sub in ("clouds", "annotations", "preprocessed_data"):     # the second scan died half-way
+        for f in (partial / "train" / sub).glob("train_0001.*"):
+            f.unlink()
+    (partial / "train" / "preprocessed_data" / "train_0000.npz").unlink()
+    stale = partial / "train" / "clouds" / f".train_0001.{_dead_pid()}.x1y2.tmp.ply"
+    stale.write_bytes(b"ply\nhalf")
+    other = cache / f".0123456789abcdef.partial-{_dead_pid()}"
+    other.mkdir()
+    kept = partial / "train" / "clouds" / "train_0000.ply"
+    os.utime(kept, ns=(1, 1))                                       # proof it is not rewritten
+
+    lines = []
+    root = ensure_synthetic(g, cache, progress=False, log=lines.append)
+    assert "resuming a killed generation" in lines[0]
+    assert (root / "train" / "clouds" / "train_0000.ply").stat().st_mtime_ns == 1
+    assert sorted(p.name for p in cache.iterdir()) == [g.digest()]  # no partial folder left
+    files = sorted(p.relative_to(fresh) for p in fresh.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file())
+    for f in files:
+        assert (fresh / f).read_bytes() == (root / f).read_bytes(), f
 
 
 def test_cli(tmp_path, capsys):
