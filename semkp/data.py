@@ -51,14 +51,19 @@ def find_scans(folder: str | Path) -> list[Path]:
     return files
 
 
-def check_keypoint_count(files: Sequence[Path], m: int) -> None:
+def check_keypoint_count(files: Sequence[Path], m: int) -> list[int]:
     """Raise SemkpError naming the first scan whose keypoint count is not m, or that is
     truncated, corrupt or inconsistent (arrays of different lengths). Reads only each
-    npz's array headers (`io.npz_shapes`), so it is cheap before training."""
+    npz's array headers (`io.npz_shapes`), so it is cheap before training. Returns
+    each scan's point count."""
+    counts = []
     for f in files:
-        k = int(np.prod(io.npz_shapes(f)["indexes"]))
+        shapes = io.npz_shapes(f)
+        k = int(np.prod(shapes["indexes"]))
         if k != m:
             raise SemkpError(f"scan has {k} keypoints, the keypoint schema has {m}", f)
+        counts.append(int(shapes["vertices"][0]))
+    return counts
 
 
 def split_cohort(files: Sequence[Path], n_train: int | None, val_fraction: float, seed: int,
@@ -282,6 +287,7 @@ class KeypointDataModule(L.LightningDataModule):
                              "scan) or the number of test scans evaluated each epoch")
         #: What each validation loader holds, by Lightning's dataloader_idx (see val_dataloader).
         self.val_loader_names: list[str] = []
+        self.n_points: int | None = None
         self.collate = Collate(_as_object(precompute))
         self.files: dict[str, list[Path]] = {}
         self.datasets: dict[str, ScanDataset] = {}
@@ -328,7 +334,10 @@ class KeypointDataModule(L.LightningDataModule):
         train, val = split_cohort(cohort, self.split["n_train"], float(self.split["val_fraction"]),
                                   int(self.split["seed"]), where=f"training cohort {train_dir}")
         self.files = {"train": train, "val": val, "test": test}
-        check_keypoint_count(train + val + test, self.schema.m)
+        counts = check_keypoint_count(train + val + test, self.schema.m)
+        # The points per scan the model is trained on (preprocess's n_points), for the
+        # checkpoint's meta: inference subsamples larger scans to it.
+        self.n_points = max(counts[:len(train)], default=None)
         common = dict(target=self.target, schema=self.schema, seed=self.seed)
         self.datasets = {
             "train": ScanDataset(train, train=True, aug=self.aug, train_points=self.train_points,

@@ -147,6 +147,14 @@ class KeypointModule(L.LightningModule):
             return f"the last good state could not be saved ({type(e).__name__}: {e})"
         return f"the last good state (before this step) is in {path}"
 
+    def on_fit_start(self) -> None:
+        # Folder data carries no preprocess config: the meta's n_points (what inference
+        # subsamples scans to) is the training scans' point count, read by the data module.
+        meta = self.hparams.get("meta")
+        dm = getattr(self.trainer, "datamodule", None)
+        if isinstance(meta, dict) and not meta.get("n_points") and getattr(dm, "n_points", None):
+            meta["n_points"] = int(dm.n_points)
+
     def on_train_start(self) -> None:
         self.val_kp_best.reset()  # the sanity check must not count as an epoch
         if self._resume_best is not None and math.isfinite(self._resume_best):

@@ -97,6 +97,20 @@ def test_test_curve_takes_an_even_spread_of_the_test_cohort(tmp_path, cache_dir)
         instantiate(cfg.data, _partial_=True)(test_curve=-3)  # as semkp.train builds it
 
 
+def test_folder_data_checkpoint_carries_the_scans_point_count(tmp_path, cache_dir):
+    """data=folder has no generator config: the meta's n_points (what predict subsamples
+    to) comes from the training scans themselves."""
+    from semkp.synthetic import ensure_synthetic, load_preset
+    root = ensure_synthetic(load_preset("tiny"), cache_dir, progress=False, log=lambda s: None)
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=[
+            "data=folder", f"data.source.root={root}", *TINY_DATA[1:], "trainer.log_every_n_steps=1",
+            *BACKBONE["pointnet2"], "trainer.max_epochs=1", "test=false", f"paths.output_dir={tmp_path}"])
+    train(cfg)
+    ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=True)
+    assert ckpt["hyper_parameters"]["meta"]["n_points"] == 2048  # the tiny preset's scans
+
+
 def test_bad_checkpoint_path_is_one_clear_error(tmp_path, cache_dir):
     from semkp.errors import SemkpError
     cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "ckpt_path=last"])
