@@ -67,7 +67,7 @@ class Job:
     overrides: list[str]
     choices: dict[str, str]
     config: dict
-    status: str = "failed"            # ok | failed | incomplete | missing
+    status: str = "failed"            # ok | failed | incomplete | missing | superseded
     sweep: str = ""                   # the multirun folder's name, when a report reads several
     error: str = ""
     final: dict[str, float] = field(default_factory=dict)   # test/..., val/kp_rmse_best, ...
@@ -275,8 +275,9 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
     first two columns can come from an ablation_aug sweep, and only the 150-epoch
     column needs its own runs."""
     dirs = [Path(d) for d in sweep_dirs]
-    if len({d.resolve() for d in dirs}) != len(dirs):
-        raise SemkpError("a multirun directory is named twice", dirs[0])
+    if len({d.name for d in dirs}) != len(dirs):  # job labels are <folder name>/<job>
+        raise SemkpError("two multirun directories have the same folder name (or one is "
+                         "named twice); the report labels jobs by it", dirs[0])
     jobs: list[Job] = []
     for d in dirs:
         sweep_jobs = read_sweep(d)
@@ -284,6 +285,12 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
             for j in sweep_jobs:
                 j.sweep = d.name
         jobs += sweep_jobs
+    if len(dirs) > 1:  # a rerun of a failed job (same overrides) in a later sweep replaces it
+        ok = {frozenset(j.overrides) for j in jobs if j.status == "ok"}
+        for j in jobs:
+            if j.status != "ok" and frozenset(j.overrides) in ok:
+                j.error = f"{j.status}, rerun in another sweep: {j.error}".rstrip(": ")
+                j.status = "superseded"
     if len(dirs) > 1 and any(j.task == "table_rmse" for j in jobs):
         for j in jobs:
             if CELL_KEY not in j.choices and (cell := derive_cell(j)):
@@ -501,8 +508,13 @@ def experiment_name(jobs: list[Job], sweep_dir: Path) -> str:
     return task if preset in (None, "paper") else f"{task}_{preset}"
 
 
+def _live(jobs: list[Job]) -> list[Job]:
+    return [j for j in jobs if j.status != "superseded"]
+
+
 def _focus(jobs: list[Job]) -> dict[str, list[Job]]:
-    """Which tables the jobs make, each with the jobs it reads."""
+    """Which tables the jobs make, each with the jobs it reads (never a superseded one)."""
+    jobs = _live(jobs)
     tasks = {j.task for j in jobs} - {""}
     of_task = lambda t: [j for j in jobs if j.task == t] if t in tasks else jobs
     splits, augs = {j.get("split") for j in jobs}, {j.get("aug") for j in jobs}
@@ -520,7 +532,7 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
     where = ", ".join(f"`{d}`" for d in sweep_dirs)
     parts = [f"# {name}\n",
              f"Sweep{'s' if len(sweep_dirs) > 1 else ''}: {where}; {len(jobs)} jobs: "
-             + ", ".join(f"{sum(j.status == s for j in jobs)} {s}" for s in ("ok", "failed", "incomplete", "missing")
+             + ", ".join(f"{sum(j.status == s for j in jobs)} {s}" for s in ("ok", "failed", "incomplete", "missing", "superseded")
                          if any(j.status == s for j in jobs)) + ".",
              "Loss curves: `loss_curves.png`.\n"]
     focus = _focus(jobs)
@@ -545,7 +557,7 @@ def plotted_jobs(jobs: list[Job]) -> list[Job]:
     focus = _focus(jobs)
     if len({j.sweep for j in jobs}) > 1 and "table_rmse" in focus:
         return focus["table_rmse"]
-    return jobs
+    return _live(jobs)
 
 
 def _summary(jobs: list[Job]) -> dict:
@@ -608,11 +620,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     jobs = json.loads(files[1].read_text())["jobs"]
-    bad = [j for j in jobs if j["status"] != "ok"]
+    bad = [j for j in jobs if j["status"] not in ("ok", "superseded")]
     for j in bad:
         label = f"{Path(j['dir']).parent.name}/{j['num']}" if len(dirs) > 1 else j["num"]
         print(f"job {label} {j['status'].upper()}: {' '.join(j['overrides'])}: {j['error']}", file=sys.stderr)
-    print(f"report: {', '.join(str(f.parent) for f in files[::3])} ({len(jobs) - len(bad)} of {len(jobs)} jobs ok)")
+    redone = sum(j["status"] == "superseded" for j in jobs)
+    print(f"report: {', '.join(str(f.parent) for f in files[::3])} ({len(jobs) - len(bad) - redone} of "
+          f"{len(jobs) - redone} jobs ok" + (f"; {redone} failed job(s) superseded by reruns)" if redone else ")"))
     return 0
 
 

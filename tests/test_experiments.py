@@ -249,3 +249,27 @@ def test_report_refuses_the_same_sweep_twice(tmp_path, capsys):
               ["aug=none"], 2, 2, 9.0)
     assert report_main([str(tmp_path / "s"), str(tmp_path / "s")]) == 1
     assert "named twice" in capsys.readouterr().err
+
+
+def test_a_failed_job_rerun_in_a_later_sweep_is_superseded(tmp_path, capsys):
+    """Jobs that failed are rerun into a new folder; the report of both folders takes the
+    reruns and lists the failures as superseded, not as FAILED cells."""
+    first, rerun = tmp_path / "first", tmp_path / "rerun"
+    _fake_job(first / "0", "ablation_aug", {"backbone": "pointnet2", "aug": "none"},
+              ["seed=1", "aug=none"], 3, 3, 9.0)
+    (first / "1" / ".hydra").mkdir(parents=True)           # aug=flip died at start
+    (first / "1" / ".hydra" / "overrides.yaml").write_text("- seed=1\n- aug=flip\n")
+    (first / "1" / ".hydra" / "hydra.yaml").write_text(
+        "hydra: {runtime: {choices: {backbone: pointnet2, aug: flip, preset: cpu_sweep}}}\n")
+    (first / "1" / "status.json").write_text(json.dumps({"status": "failed", "error": "TypeError: boom"}))
+    _fake_job(rerun / "0", "ablation_aug", {"backbone": "pointnet2", "aug": "flip"},
+              ["aug=flip", "seed=1"], 3, 3, 8.0)
+    assert report_main([str(first), str(rerun), "name=abl", "experiments=none"]) == 0
+    captured = capsys.readouterr()
+    assert "FAILED" not in captured.err
+    assert "(2 of 2 jobs ok; 1 failed job(s) superseded by reruns)" in captured.out
+    text = (tmp_path / "report_abl" / "report.md").read_text()
+    flip = next(ln for ln in text.splitlines() if ln.startswith("| flip |"))
+    assert flip.endswith("| 8.00 |") and "FAILED" not in flip
+    assert "| first/1 | " in text and "SUPERSEDED" in text and "TypeError: boom" in text
+    assert "2 ok, 1 superseded" in text
