@@ -15,6 +15,7 @@ low_confidence: 0.6     # flag keypoints whose peak heat is below (paper: 0.79 s
 seed: 0                 # subsampling of scans larger than the model's n_points (as preprocess)
 min_points: null        # refuse smaller scans; null: PointNet++'s first sampling level, else n_points/10
 png: true               # also write the three-view render
+full_cloud: true        # a subsampled scan's heat spread back to every input point (nearest seen point)
 progress: true
 
 hydra:

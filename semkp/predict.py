@@ -10,8 +10,10 @@ Per scan NAME, written to `out` (default: INPUT_FOLDER/predictions):
     NAME.csv   the keypoints, m rows "x,y,z" in schema order (the annotation format)
     NAME.json  per keypoint: name, position, confidence (peak predicted heat, [0, 1]),
                low_confidence (confidence < low_confidence threshold), peak point index
-    NAME.ply   the cloud the model saw, coloured by predicted heat (each point in its
-               hottest keypoint's colour, blended from grey by that heat), followed by
+    NAME.ply   every point of the input scan, coloured by predicted heat (each point in
+               its hottest keypoint's colour, blended from grey by that heat; a point
+               the model did not see, in a subsampled scan, takes the heat of its
+               nearest point that it saw; full_cloud=false writes only those), then
                the keypoint markers: a small sphere of 42 vertices around each predicted
                keypoint, in that keypoint's colour, darker. A per-vertex int property
                `keypoint` is -1 on cloud points and j on keypoint j's marker vertices,
@@ -255,6 +257,7 @@ class ScanPrediction:
     confidence: np.ndarray      # (m,)
     peak: np.ndarray            # (m,) row of each channel's peak in `points`
     n_input: int
+    n_used: int = 0             # points the model saw (= len(points) unless spread back)
     seconds: float = 0.0
 
 
@@ -268,7 +271,8 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
                     "confidence": round(c, 6), "low_confidence": bool(c < threshold),
                     "peak_point": int(p.peak[j])})
     return {"scan": p.name, "source": str(p.source), "checkpoint": str(ckpt) if ckpt else None,
-            "n_points_input": int(p.n_input), "n_points_used": int(p.points.shape[0]),
+            "n_points_input": int(p.n_input), "n_points_used": int(p.n_used or p.points.shape[0]),
+            "n_points_written": int(p.points.shape[0]),
             "method": method, "radius_m": float(radius) if method == "refined" else None,
             "low_confidence_threshold": float(threshold),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
@@ -307,17 +311,34 @@ def write_prediction(out_dir: Path, p: ScanPrediction, schema: KeypointSchema, i
     return paths if png else paths[:3]
 
 
+def spread_heat(points: np.ndarray, rows: np.ndarray, heat: np.ndarray) -> np.ndarray:
+    """Heat (n, m) for every point of a scan from the heat (k, m) of its rows `rows` (k)
+    that the model saw: each point takes its nearest seen point's heat (a seen point
+    its own)."""
+    from scipy.spatial import cKDTree
+    _, nearest = cKDTree(points[rows]).query(points, k=1)
+    out = heat[nearest]
+    out[rows] = heat  # exact, even where a seen point has a duplicate
+    return out
+
+
 def predict_scan(predictor: Predictor, path: Path, method: str = "refined",
-                 radius: float = DEFAULT_RADIUS, seed: int = 0) -> ScanPrediction:
-    """Read one scan, pick its input rows and predict (SemkpError on bad input)."""
+                 radius: float = DEFAULT_RADIUS, seed: int = 0,
+                 full_cloud: bool = True) -> ScanPrediction:
+    """Read one scan, pick its input rows and predict (SemkpError on bad input). With
+    `full_cloud` a subsampled scan's heat is spread back to all its points (spread_heat);
+    the keypoints and confidences are the model's on the points it saw either way."""
     points, _ = read_points(path)
     rows = input_rows(len(points), path.stem, predictor.n_points, predictor.min_points, seed, path)
     t0 = time.perf_counter()
     pts = points[rows]
     r = predictor.predict(pts, method, radius)
-    return ScanPrediction(name=path.stem, source=path, points=pts, heat=r["heat"],
-                          keypoints=r["keypoints"], confidence=r["confidence"], peak=r["peak"],
-                          n_input=len(points), seconds=time.perf_counter() - t0)
+    heat, peak = r["heat"], r["peak"]
+    if full_cloud and len(rows) < len(points):
+        heat, peak, pts = spread_heat(points, rows, heat), rows[peak], points
+    return ScanPrediction(name=path.stem, source=path, points=pts, heat=heat,
+                          keypoints=r["keypoints"], confidence=r["confidence"], peak=peak,
+                          n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0)
 
 
 @dataclass
@@ -344,7 +365,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                  device: str = "cpu", method: str = "refined", radius: float = DEFAULT_RADIUS,
                  low_confidence: float = DEFAULT_LOW_CONFIDENCE, seed: int = 0,
                  min_points: int | None = None, png: bool = True, progress: bool = True,
-                 log=print) -> PredictSummary:
+                 full_cloud: bool = True, log=print) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
     Raises SemkpError when nothing can run (checkpoint, input path, options)."""
     from tqdm import tqdm
@@ -361,7 +382,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                disable=not progress or len(files) == 1)
     for f in bar:
         try:
-            p = predict_scan(predictor, f, method, radius, seed)
+            p = predict_scan(predictor, f, method, radius, seed, full_cloud)
             info = prediction_json(p, predictor.schema, method, radius, low_confidence,
                                    predictor.path)
             write_prediction(out_dir, p, predictor.schema, info, png)
@@ -394,7 +415,8 @@ def main(cfg) -> int:
                                method=cfg.method, radius=float(cfg.radius),
                                low_confidence=float(cfg.low_confidence), seed=int(cfg.seed),
                                min_points=cfg.get("min_points"), png=bool(cfg.png),
-                               progress=bool(cfg.progress), log=err)
+                               progress=bool(cfg.progress),
+                               full_cloud=bool(cfg.get("full_cloud", True)), log=err)
     except SemkpError as e:
         err(f"error: {e}")
         return 1

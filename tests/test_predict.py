@@ -104,6 +104,26 @@ def test_larger_scan_is_subsampled_like_preprocess_and_refined_is_selectable(tin
     assert a["n_points_input"] == 3048 and a["n_points_used"] == 2048
     assert a["method"] == "refined" and a["radius_m"] == 0.03
     assert (tmp_path / "a" / "big.csv").read_text() == (tmp_path / "b" / "big.csv").read_text()
+    # the heat goes back to every input point; full_cloud=false keeps the points seen
+    assert a["n_points_written"] == 3048
+    n_marks = CATTLE.m * MARKER_VERTICES
+    assert io.read_ply(tmp_path / "a" / "big.ply")["points"].shape == (3048 + n_marks, 3)
+    _predict(tiny, tmp_path / "in" / "big.ply", tmp_path / "c", method="argmax", full_cloud=False)
+    c = json.loads((tmp_path / "c" / "big.json").read_text())
+    assert c["n_points_written"] == c["n_points_used"] == 2048
+    assert io.read_ply(tmp_path / "c" / "big.ply")["points"].shape == (2048 + n_marks, 3)
+    _predict(tiny, tmp_path / "in" / "big.ply", tmp_path / "d", method="argmax")
+    d = json.loads((tmp_path / "d" / "big.json").read_text())
+    for k in d["keypoints"]:  # an argmax keypoint is its peak point, a row of the input scan
+        np.testing.assert_allclose(k["position"], big[k["peak_point"]], atol=1e-6)
+
+
+def test_spread_heat_gives_each_point_its_nearest_seen_points_heat():
+    from semkp.predict import spread_heat
+    points = np.array([[0.0, 0, 0], [0.4, 0, 0], [0.6, 0, 0], [1.0, 0, 0]])
+    heat = np.array([[1.0, 0.2], [0.0, 0.7]])
+    out = spread_heat(points, np.array([0, 3]), heat)
+    np.testing.assert_array_equal(out, [[1.0, 0.2], [1.0, 0.2], [0.0, 0.7], [0.0, 0.7]])
 
 
 def test_npz_input_and_model_load_on_cpu(tiny, tmp_path):
