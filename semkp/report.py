@@ -436,14 +436,9 @@ def _line_key(jobs: list[Job]) -> list[str]:
 
 def loss_figure(jobs: list[Job], title: str = ""):
     """Train (dashed) and test (solid) loss per epoch, log y, a panel per backbone, as in
-    the paper's figure, when the runs logged a test curve (data.test_curve); else the
+    the paper's figure, where the runs logged a test curve (data.test_curve); else the
     validation loss is the solid line. With a test curve the validation loss is dotted."""
     from semkp.viz import plt
-
-    has_test_curve = any(j.curves.get("test_curve/loss") for j in jobs)
-    styles = (("train/loss", "--", 1.4), ("test_curve/loss", "-", 1.4), ("val/loss", ":", 1.0)) \
-        if has_test_curve else (("train/loss", "--", 1.4), ("val/loss", "-", 1.4))
-    solid = styles[1][0]
 
     backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
     keys = _line_key(jobs)
@@ -452,6 +447,10 @@ def loss_figure(jobs: list[Job], title: str = ""):
     colors = plt.get_cmap("tab10" if len(labels) <= 10 else "tab20").colors
     fig, axes = plt.subplots(1, len(backbones), figsize=(6.2 * len(backbones), 4.6), squeeze=False)
     for ax, b in zip(axes[0], backbones):
+        has_test_curve = any(j.curves.get("test_curve/loss") for j in _select(jobs, backbone=b))
+        styles = (("train/loss", "--", 1.4), ("test_curve/loss", "-", 1.4), ("val/loss", ":", 1.0)) \
+            if has_test_curve else (("train/loss", "--", 1.4), ("val/loss", "-", 1.4))
+        solid = styles[1][0]
         for i, lab in enumerate(labels):
             sel = _select(jobs, backbone=b, **dict(zip(keys, lab)))
             name = " ".join(lab)
@@ -485,13 +484,12 @@ def loss_figure(jobs: list[Job], title: str = ""):
         ax.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
         ax.set_xlabel("epoch")
         ax.set_ylabel("MSE loss")
-        ax.set_title(BACKBONE_NAMES.get(b, b))
+        ax.set_title(BACKBONE_NAMES.get(b, b) + (": train dashed, test solid, validation dotted"
+                     if has_test_curve else ": train dashed, validation solid"), fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7)
-    lines = "train (dashed), test (solid), validation (dotted)" if has_test_curve else \
-        "train (dashed), validation (solid)"
-    fig.suptitle((title + "\n" if title else "") + lines + ", whole test cohort with the best "
-                 "checkpoint (star); band: min..max over seeds", fontsize=9)
+    fig.suptitle((title + "\n" if title else "") + "MSE per epoch; star: the whole test cohort "
+                 "with the best checkpoint; band: min..max over seeds", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -535,6 +533,12 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
              + ", ".join(f"{sum(j.status == s for j in jobs)} {s}" for s in ("ok", "failed", "incomplete", "missing", "superseded")
                          if any(j.status == s for j in jobs)) + ".",
              "Loss curves: `loss_curves.png`.\n"]
+    curve = sorted({str((j.config.get("data") or {}).get("test_curve")) for j in _live(jobs)
+                    if j.curves.get("test_curve/loss")})
+    if curve:
+        n = ", ".join("every" if c == "-1" else c for c in curve)
+        parts.append(f"Per-epoch test curve (`data.test_curve`): {n} test scans, evenly spread over "
+                     "the test cohort, after each epoch (never used to pick a checkpoint).\n")
     focus = _focus(jobs)
     if "table_rmse" in focus:
         parts.append(table_rmse(focus["table_rmse"]))

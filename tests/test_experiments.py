@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
@@ -198,7 +199,7 @@ def test_report_on_a_folder_that_is_no_multirun_is_one_clear_error(tmp_path, cap
 
 # ----------------------------------------------------------------------------- several sweeps
 def _fake_job(folder: Path, task: str, choices: dict, overrides: list[str], epochs: int,
-              max_epochs, test_rmse: float, sweep_epochs=(30, 90)):
+              max_epochs, test_rmse: float, sweep_epochs=(30, 90), test_curve: int = 0):
     """A job folder as semkp.train leaves it (hand-made, so the numbers are known)."""
     import yaml
     (folder / ".hydra").mkdir(parents=True)
@@ -207,10 +208,12 @@ def _fake_job(folder: Path, task: str, choices: dict, overrides: list[str], epoc
         {"hydra": {"runtime": {"choices": {"preset": "cpu_sweep", **choices}}}}))
     (folder / ".hydra" / "config.yaml").write_text(yaml.safe_dump(
         {"task_name": task, "seed": 1, "trainer": {"max_epochs": max_epochs},
-         "sweep_epochs": {"short": sweep_epochs[0], "long": sweep_epochs[1]}}))
+         "sweep_epochs": {"short": sweep_epochs[0], "long": sweep_epochs[1]},
+         "data": {"test_curve": test_curve}}))
     (folder / "csv").mkdir()
-    rows = ["epoch,step,train/loss,val/loss,val/kp_rmse"] + \
-        [f"{e},{e},{0.01 / (e + 1)},{0.02 / (e + 1)},{20.0 / (e + 1)}" for e in range(epochs)]
+    rows = ["epoch,step,train/loss,val/loss,val/kp_rmse,test_curve/loss"] + \
+        [f"{e},{e},{0.01 / (e + 1)},{0.02 / (e + 1)},{20.0 / (e + 1)},{0.03 / (e + 1) if test_curve else ''}"
+         for e in range(epochs)]
     (folder / "csv" / "metrics.csv").write_text("\n".join(rows) + "\n")
     (folder / "status.json").write_text(json.dumps(
         {"status": "ok", "metrics": {"test/kp_rmse": test_rmse, "test/loss": 0.002}}))
@@ -273,3 +276,25 @@ def test_a_failed_job_rerun_in_a_later_sweep_is_superseded(tmp_path, capsys):
     assert flip.endswith("| 8.00 |") and "FAILED" not in flip
     assert "| first/1 | " in text and "SUPERSEDED" in text and "TypeError: boom" in text
     assert "2 ok, 1 superseded" in text
+
+
+def test_report_draws_the_test_curve_where_it_was_logged(tmp_path):
+    from semkp.report import read_sweeps
+    sweep = tmp_path / "s"
+    _fake_job(sweep / "0", "ablation_aug", {"backbone": "pointnet2", "aug": "none"}, ["aug=none"], 3, 3, 9.0)
+    _fake_job(sweep / "1", "ablation_aug", {"backbone": "kpconv", "aug": "none"}, ["aug=none", "backbone=kpconv"],
+              3, 3, 9.0, test_curve=34)
+    jobs = {j.num: j for j in read_sweeps([sweep])}
+    assert jobs[1].curves["test_curve/loss"] == {0: 0.03, 1: 0.015, 2: 0.01}
+    assert jobs[0].curves["test_curve/loss"] == {}
+    write_report(sweep, name="t", experiments_dir=None)
+    text = (sweep / "report" / "report.md").read_text()
+    assert "Per-epoch test curve (`data.test_curve`): 34 test scans" in text
+    from semkp.report import loss_figure
+    fig = loss_figure(list(jobs.values()))
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == ["PointNet++: train dashed, validation solid",
+                      "KPConv: train dashed, test solid, validation dotted"]
+    kp = fig.axes[1]
+    solid = [ln for ln in kp.get_lines() if ln.get_linestyle() == "-" and len(ln.get_ydata()) == 3]
+    np.testing.assert_allclose(solid[0].get_ydata(), [0.03, 0.015, 0.01])
