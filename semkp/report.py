@@ -242,11 +242,15 @@ def read_sweep(sweep_dir: str | Path) -> list[Job]:
 
 
 def _epochs_of(job: Job) -> int | None:
-    """The epochs a job was set to run (its logged epochs when the config holds an
-    interpolation, as a job's stored config.yaml is unresolved)."""
+    """The epochs a job was set to run. A job's stored config.yaml is unresolved: an
+    interpolation is resolved within it, else the job's logged epochs stand in."""
     value = (job.config.get("trainer") or {}).get("max_epochs")
     if isinstance(value, str) and "${" in value:
-        value = len(job.curves.get("val/loss", {})) or None
+        try:  # e.g. ${oc.select:sweep_epochs.short,50}: resolvable from the config itself
+            from omegaconf import OmegaConf
+            value = OmegaConf.create(job.config).trainer.max_epochs
+        except Exception:  # refers to what only the live run had (hydra:...)
+            value = len(job.curves.get("val/loss", {})) or None
     return value if isinstance(value, int) else None
 
 
@@ -445,7 +449,9 @@ def loss_figure(jobs: list[Job], title: str = ""):
     orders = {"aug": AUG_ORDER, "split": SPLIT_ORDER, CELL_KEY: CELL_ORDER}
     labels = list(product(*[_order({j.get(k) for j in jobs}, orders.get(k, [])) for k in keys]))
     colors = plt.get_cmap("tab10" if len(labels) <= 10 else "tab20").colors
-    fig, axes = plt.subplots(1, len(backbones), figsize=(6.2 * len(backbones), 4.6), squeeze=False)
+    rows = -(-len(labels) // 3)  # legend rows under each panel (3 entries a row)
+    fig, axes = plt.subplots(1, len(backbones), figsize=(6.6 * len(backbones), 4.8 + 0.2 * rows),
+                             squeeze=False, layout="constrained")
     for ax, b in zip(axes[0], backbones):
         has_test_curve = any(j.curves.get("test_curve/loss") for j in _select(jobs, backbone=b))
         styles = (("train/loss", "--", 1.4), ("test_curve/loss", "-", 1.4), ("val/loss", ":", 1.0)) \
@@ -487,10 +493,11 @@ def loss_figure(jobs: list[Job], title: str = ""):
         ax.set_title(BACKBONE_NAMES.get(b, b) + (": train dashed, test solid, validation dotted"
                      if has_test_curve else ": train dashed, validation solid"), fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, ncol=2, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7)
+        # under the panel, not over the curves (8 augmentations fill the plot)
+        ax.legend(fontsize=7, ncol=3, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7,
+                  loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     fig.suptitle((title + "\n" if title else "") + "MSE per epoch; star: the whole test cohort "
                  "with the best checkpoint; band: min..max over seeds", fontsize=9)
-    fig.tight_layout()
     return fig
 
 
