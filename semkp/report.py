@@ -599,7 +599,8 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
             tasks = {j.task for j in jobs} - {""}
             first = next((j for j in jobs if j.task == "table_rmse"), jobs[0])
             name = experiment_name([first], dirs[0]) if "table_rmse" in tasks else \
-                "+".join(experiment_name([j for j in jobs if j.sweep == d.name], d) for d in dirs)
+                "+".join(dict.fromkeys(experiment_name([j for j in jobs if j.sweep == d.name], d)
+                                       for d in dirs))  # the same experiment's reruns: its name
     text = render(jobs, dirs, name)
     summary = json.dumps(_summary(jobs), indent=1)
     here = dirs[0] / "report" if len(dirs) == 1 else dirs[0].parent / f"report_{name}"

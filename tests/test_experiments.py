@@ -267,11 +267,11 @@ def test_a_failed_job_rerun_in_a_later_sweep_is_superseded(tmp_path, capsys):
     (first / "1" / "status.json").write_text(json.dumps({"status": "failed", "error": "TypeError: boom"}))
     _fake_job(rerun / "0", "ablation_aug", {"backbone": "pointnet2", "aug": "flip"},
               ["aug=flip", "seed=1"], 3, 3, 8.0)
-    assert report_main([str(first), str(rerun), "name=abl", "experiments=none"]) == 0
+    assert report_main([str(first), str(rerun), "experiments=none"]) == 0  # the name: the experiment's
     captured = capsys.readouterr()
     assert "FAILED" not in captured.err
     assert "(2 of 2 jobs ok; 1 failed job(s) superseded by reruns)" in captured.out
-    text = (tmp_path / "report_abl" / "report.md").read_text()
+    text = (tmp_path / "report_ablation_aug_cpu_sweep" / "report.md").read_text()
     flip = next(ln for ln in text.splitlines() if ln.startswith("| flip |"))
     assert flip.endswith("| 8.00 |") and "FAILED" not in flip
     assert "| first/1 | " in text and "SUPERSEDED" in text and "TypeError: boom" in text
