@@ -69,6 +69,7 @@ class Job:
     config: dict
     status: str = "failed"            # ok | failed | incomplete | missing | superseded
     sweep: str = ""                   # the multirun folder's name, when a report reads several
+    code: dict = field(default_factory=dict)  # status.json's code version (semkp.provenance)
     error: str = ""
     final: dict[str, float] = field(default_factory=dict)   # test/..., val/kp_rmse_best, ...
     curves: dict[str, dict[int, float]] = field(default_factory=dict)  # key -> {epoch: value}
@@ -178,6 +179,7 @@ def read_job(job_dir: Path) -> Job:
     if isinstance(status, dict):
         job.status = "ok" if status.get("status") in ("ok", "success") else "failed"
         job.error = str(status.get("error") or "")
+        job.code = status.get("code") if isinstance(status.get("code"), dict) else {}
         for k, v in (status.get("metrics") or {}).items():
             if _float(v) is not None:
                 job.final.setdefault(k, _float(v))
@@ -513,6 +515,28 @@ def experiment_name(jobs: list[Job], sweep_dir: Path) -> str:
     return task if preset in (None, "paper") else f"{task}_{preset}"
 
 
+def code_versions(jobs: list[Job]) -> str:
+    """One line on the code the jobs ran (status.json's `code`): the commit when all
+    agree, else each version with its jobs, so a table mixing versions says so."""
+    ran = [j for j in _live(jobs) if j.status != "missing"]
+    known = [j for j in ran if j.code.get("digest")]
+    name = lambda c: ((c.get("git_commit") or "no git")[:10] + (" + uncommitted changes" if c.get("git_dirty") else "")
+                      + f", sources {c['digest'][:10]}")
+    groups: dict[str, list[Job]] = {}
+    for j in known:
+        groups.setdefault(j.code["digest"], []).append(j)
+    unknown = f" {len(ran) - len(known)} job(s) have no code record (run before semkp recorded it)." \
+        if len(known) < len(ran) else ""
+    if not groups:
+        return "Code: not recorded." + unknown
+    if len(groups) == 1:
+        return f"Code: every recorded job ran `{name(known[0].code)}`." + unknown
+    lines = [f"**Code: the jobs ran {len(groups)} versions of the code**; compare across them with care:"]
+    for js in groups.values():
+        lines.append(f"- `{name(js[0].code)}`: jobs " + ", ".join(j.label for j in js))
+    return "\n".join(lines) + ("\n\n" + unknown.strip() if unknown else "")
+
+
 def _live(jobs: list[Job]) -> list[Job]:
     return [j for j in jobs if j.status != "superseded"]
 
@@ -546,6 +570,7 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
         n = ", ".join("every" if c == "-1" else c for c in curve)
         parts.append(f"Per-epoch test curve (`data.test_curve`): {n} test scans, evenly spread over "
                      "the test cohort, after each epoch (never used to pick a checkpoint).\n")
+    parts.append(code_versions(jobs))
     focus = _focus(jobs)
     if "table_rmse" in focus:
         parts.append(table_rmse(focus["table_rmse"]))

@@ -190,16 +190,17 @@ def _is_multirun() -> bool:
         return False
 
 
-def _write_status(out: Path, status: str, metrics: dict, error: str | None) -> None:
-    """RUN/status.json: {"status": "ok"|"failed", "error": one line|null, "metrics": {...}}
-    (semkp.report reads it)."""
+def _write_status(out: Path, status: str, metrics: dict, error: str | None,
+                  code: dict | None = None) -> None:
+    """RUN/status.json: {"status": "ok"|"failed", "error": one line|null, "metrics": {...},
+    "code": semkp.provenance.code_version()} (semkp.report reads it)."""
     import json
     finite = {k: (v if v == v and abs(v) != float("inf") else None) for k, v in metrics.items()}
     try:
         out.mkdir(parents=True, exist_ok=True)
         with atomic_path(out / "status.json") as tmp:
-            tmp.write_text(json.dumps({"status": status, "error": error, "metrics": finite},
-                                      indent=2, sort_keys=True) + "\n")
+            tmp.write_text(json.dumps({"status": status, "error": error, "metrics": finite,
+                                       "code": code}, indent=2, sort_keys=True) + "\n")
     except OSError as e:  # an unwritable run dir must not hide the run's own result
         print(f"warning: cannot write {out / 'status.json'} ({e})", file=sys.stderr)
 
@@ -221,7 +222,14 @@ def main(cfg: DictConfig) -> float | None:
             raise SystemExit(1)
     out = Path(cfg.paths.output_dir)
     rank0 = L.fabric.utilities.rank_zero.rank_zero_only.rank == 0
+    code = None
     try:
+        from semkp.provenance import check_sweep_code, code_version
+        if _is_multirun():  # every job of a sweep must run the code its first job ran
+            from hydra.core.hydra_config import HydraConfig
+            code = check_sweep_code(HydraConfig.get().sweep.dir)
+        else:
+            code = code_version()
         metrics = train(cfg)
     except Exception as e:
         one_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
@@ -233,7 +241,7 @@ def main(cfg: DictConfig) -> float | None:
                 (out / "error.log").write_text(traceback.format_exc())
             except OSError:
                 pass
-            _write_status(out, "failed", {}, one_line)
+            _write_status(out, "failed", {}, one_line, code)
         log.error("run failed: %s (traceback in %s)", one_line, out / "error.log")
         print(f"error: {one_line}", file=sys.stderr)
         if _is_multirun():
@@ -243,7 +251,7 @@ def main(cfg: DictConfig) -> float | None:
             raise SystemExit(1)
         raise
     if rank0:
-        _write_status(out, "ok", metrics, None)
+        _write_status(out, "ok", metrics, None, code)
         shown = {k: round(v, 4) for k, v in metrics.items()
                  if k.split("/")[-1] in ("loss", "kp_rmse", "kp_rmse_best", "pck5", "pck10")}
         print(f"metrics: {shown}")

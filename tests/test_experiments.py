@@ -173,6 +173,11 @@ def test_report_writes_tables_and_plots_and_shows_failures(real_sweep, tmp_path,
     assert len(ok) == 2 and all(len(j["curves"]["val/loss"]) == 3 for j in ok)
     assert all(0 < j["final"]["test/loss"] < 1 for j in ok)
     assert "job 1 FAILED" in capsys.readouterr().err
+    # every job recorded the code it ran, the same for all (the sweep's first job wrote it)
+    first = json.loads((real_sweep / "code_version.json").read_text())["digest"]
+    assert {json.loads((real_sweep / str(i) / "status.json").read_text())["code"]["digest"]
+            for i in range(4)} == {first}
+    assert "Code: every recorded job ran" in (real_sweep / "report" / "report.md").read_text()
 
 
 def test_report_marks_missing_and_silent_jobs(real_sweep, tmp_path):
@@ -199,7 +204,7 @@ def test_report_on_a_folder_that_is_no_multirun_is_one_clear_error(tmp_path, cap
 
 # ----------------------------------------------------------------------------- several sweeps
 def _fake_job(folder: Path, task: str, choices: dict, overrides: list[str], epochs: int,
-              max_epochs, test_rmse: float, sweep_epochs=(30, 90), test_curve: int = 0):
+              max_epochs, test_rmse: float, sweep_epochs=(30, 90), test_curve: int = 0, code: str = ""):
     """A job folder as semkp.train leaves it (hand-made, so the numbers are known)."""
     import yaml
     (folder / ".hydra").mkdir(parents=True)
@@ -216,7 +221,8 @@ def _fake_job(folder: Path, task: str, choices: dict, overrides: list[str], epoc
          for e in range(epochs)]
     (folder / "csv" / "metrics.csv").write_text("\n".join(rows) + "\n")
     (folder / "status.json").write_text(json.dumps(
-        {"status": "ok", "metrics": {"test/kp_rmse": test_rmse, "test/loss": 0.002}}))
+        {"status": "ok", "metrics": {"test/kp_rmse": test_rmse, "test/loss": 0.002},
+         "code": {"digest": code * 8, "git_commit": code * 5, "git_dirty": False} if code else None}))
 
 
 def test_report_of_two_sweeps_builds_table_one_from_the_ablation_and_the_long_column(tmp_path, capsys):
@@ -298,3 +304,17 @@ def test_report_draws_the_test_curve_where_it_was_logged(tmp_path):
     kp = fig.axes[1]
     solid = [ln for ln in kp.get_lines() if ln.get_linestyle() == "-" and len(ln.get_ydata()) == 3]
     np.testing.assert_allclose(solid[0].get_ydata(), [0.03, 0.015, 0.01])
+
+
+def test_report_says_when_jobs_ran_different_code(tmp_path):
+    sweep = tmp_path / "s"
+    for i, (aug, code) in enumerate([("none", "aaaaaaaa"), ("flip", "aaaaaaaa"), ("all", "bbbbbbbb")]):
+        _fake_job(sweep / str(i), "ablation_aug", {"backbone": "pointnet2", "aug": aug}, [f"aug={aug}"],
+                  2, 2, 9.0, code=code)
+    write_report(sweep, name="t", experiments_dir=None)
+    text = (sweep / "report" / "report.md").read_text()
+    assert "**Code: the jobs ran 2 versions of the code**" in text
+    assert "`aaaaaaaaaa, sources aaaaaaaaaa`: jobs 0, 1" in text and "`bbbbbbbbbb, sources bbbbbbbbbb`: jobs 2" in text
+    shutil.rmtree(sweep / "2")
+    write_report(sweep, name="t", experiments_dir=None)
+    assert "Code: every recorded job ran `aaaaaaaaaa, sources aaaaaaaaaa`." in (sweep / "report" / "report.md").read_text()

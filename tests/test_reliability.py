@@ -287,3 +287,32 @@ def test_single_run_failure_is_one_line_and_exit_1(tmp_path, cache_dir):
     assert len(errors) == 1 and "split asks for 100" in errors[0], r.stderr[-2000:]
     assert "Traceback" not in r.stderr
     assert json.loads((run / "status.json").read_text())["status"] == "failed"
+
+
+# ----------------------------------------------------------------------------- provenance
+def test_a_sweep_refuses_jobs_whose_code_changed_after_its_first_job(tmp_path):
+    """The incident behind it: a config key added mid-sweep made the later jobs fail (a
+    changed default would have mixed two versions silently)."""
+    from semkp.provenance import SWEEP_FILE, check_sweep_code, code_version
+    src = tmp_path / "src"
+    (src / "pkg").mkdir(parents=True)
+    (src / "conf").mkdir()
+    (src / "pkg" / "a.py").write_text("x = 1\n")
+    (src / "conf" / "train.yaml").write_text("lr: 0.1\n")
+    globs = (("semkp", src / "pkg", "**/*.py"), ("conf", src / "conf", "**/*.yaml"))
+    sweep = tmp_path / "sweep"
+    first = check_sweep_code(sweep, globs)              # the first job writes the record
+    assert json.loads((sweep / SWEEP_FILE).read_text())["digest"] == first["digest"]
+    assert check_sweep_code(sweep, globs) == first      # an unchanged later job runs
+    (src / "conf" / "train.yaml").write_text("lr: 0.2\n")
+    with pytest.raises(SemkpError, match=r"code changed since this sweep's first job \(conf/train.yaml\)"):
+        check_sweep_code(sweep, globs)
+    assert code_version(globs)["digest"] != first["digest"]
+    assert check_sweep_code(tmp_path / "new_sweep", globs)["digest"] != first["digest"]  # a new sweep runs
+
+
+def test_code_version_names_this_checkout():
+    from semkp.provenance import code_version
+    v = code_version(files=True)
+    assert len(v["digest"]) == 64 and "semkp/train.py" in v["files"] and "conf/train.yaml" in v["files"]
+    assert v["git_commit"] is None or len(v["git_commit"]) == 40
