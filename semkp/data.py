@@ -376,8 +376,8 @@ class KeypointDataModule(L.LightningDataModule):
         """The validation scans; with `test_curve` also part of the test cohort as a
         second loader (the paper's figure plots the test loss per epoch). The test scans
         only ever give `test_curve/*` curves: checkpoints are chosen on `val/*` alone."""
-        names = [n for n in ("val", "test_curve") if n in self.datasets or n == "val"]
-        names = [n for n in names if len(self._dataset(n))]
+        self._dataset("val")  # sets up on first use
+        names = [n for n in ("val", "test_curve") if len(self.datasets.get(n, ()))]
         self.val_loader_names = names
         if not names:
             return []  # val_fraction 0 and no test curve: Lightning skips validation

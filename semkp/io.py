@@ -79,7 +79,7 @@ def remove_stale_temps(folder: str | Path) -> list[Path]:
         return removed
     for f in folder.iterdir():
         match = _TEMP_RE.match(f.name)
-        if not match or not f.is_file() or _pid_alive(int(match["pid"])):
+        if not match or not f.is_file() or pid_alive(int(match["pid"])):
             continue
         with contextlib.suppress(FileNotFoundError):
             f.unlink()
@@ -87,7 +87,9 @@ def remove_stale_temps(folder: str | Path) -> list[Path]:
     return removed
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` still runs (ours counts as alive); temp files and partial
+    folders are named with their writer's pid so a dead writer's leftovers can be told apart."""
     if pid == os.getpid():
         return True
     try:

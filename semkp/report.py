@@ -405,14 +405,14 @@ def table_ablation(jobs: list[Job]) -> str:
     return "\n\n".join(out)
 
 
-def _swept(jobs: list[Job]) -> set[str]:
-    """Overrides that differ between jobs (the sweep's own), not those they all share."""
+def _shared_overrides(jobs: list[Job]) -> set[str]:
+    """Overrides every job has (the command line's); the rest are the sweep's own."""
     common = set.intersection(*(set(j.overrides) for j in jobs)) if jobs else set()
     return common
 
 
 def table_jobs(jobs: list[Job]) -> str:
-    common = _swept(jobs)
+    common = _shared_overrides(jobs)
     rows = ["Overrides shared by every job: `" + " ".join(o for o in (jobs[0].overrides if jobs else []) if o in common)
             + "`; below, each job's own.\n",
             "| job | overrides | status | epochs run | test/loss x1e-3 | test/kp_rmse cm | val/kp_rmse_best cm | error |",

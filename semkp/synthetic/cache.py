@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from semkp.errors import SemkpError
-from semkp.io import _pid_alive, remove_stale_temps
+from semkp.io import pid_alive, remove_stale_temps
 from semkp.synthetic.config import parse_config
 from semkp.synthetic.generate import generate_dataset
 
@@ -75,7 +75,7 @@ def _adopt_dead_partial(cache: Path, digest: str, tmp: Path) -> bool:
     dead = []
     for d in cache.glob(".*.partial-*"):
         pid = d.name.rsplit("-", 1)[1]
-        if d.is_dir() and pid.isdigit() and not _pid_alive(int(pid)):
+        if d.is_dir() and pid.isdigit() and not pid_alive(int(pid)):
             dead.append(d)
     mine = sorted((d for d in dead if d.name.startswith(f".{digest}.partial-")),
                   key=lambda d: d.stat().st_mtime, reverse=True)
