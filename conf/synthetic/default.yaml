@@ -1,8 +1,12 @@
 # Generator of the embedded synthetic data set (semkp.synthetic): the default data of
 # `semkp.train`. Every value is read by semkp/synthetic/config.py, which rejects unknown
 # and missing keys. The whole node (resolved) is the cache key of ensure_synthetic.
-# Lengths in metres, angles in degrees. Facts behind the numbers: ../shared/RIG.md.
-version: 1              # bump when the generator's output changes for the same config
+# Lengths in metres, angles in degrees. Facts behind the numbers: docs/RIG.md.
+defaults:
+  - /cameras@cameras: rig17   # camera ids: the real rig's layout (conf/cameras/)
+  - _self_
+
+version: 2              # bump when the generator's output changes for the same config
 seed: 0                 # with (cohort, animal index) it seeds every random draw
 n_points: 20000         # points per scan after filtering (random subset)
 cohorts:                # name -> number of animals; each cohort has its own calibration
@@ -42,23 +46,45 @@ rig:
   race_center_x: 0.85   # the real scans' frame: race centre line at x 0.85
   race_width: 0.84      # wider than a standard 0.675..0.70 race: real scans span 0.79 m in x
   floor_z: -1.20        # rig frame: origin near the top of an average back
-  animal_y: -0.30       # y of the animal's point of shoulder (before forward_offset)
+  animal_y: 0.425       # y of the middle of the animal's trunk (before forward_offset)
   center_y: 0.45        # middle of the camera rows along the race
   camera_spacing: 0.37  # along the race, within a row (real rig: 0.35..0.45)
   side_x: 0.93          # camera distance from the race centre line (~0.6 m from the flank)
-  lower_z: -0.38
-  lower_pitch: 5.0      # degrees down ("about horizontally"; keeps short animals' leg tops in view)
+  lower_z: -0.33
+  lower_pitch: 0.0      # degrees down: the lower rows look horizontally at the flank
   upper_z: 0.42
   upper_pitch: 25.0
   top_z: 0.85           # 0.7..1.0 m above the back
   top_y: 0.40           # strip of the back from the neck's base to the hips
-  calibration_rotation: 0.12     # sd per axis of the per-cohort pose error, degrees
-  calibration_translation: 0.0016 # sd per axis, metres
   kickboard_height: 0.45         # solid lower wall, below the near cameras' view
   rail_z: 0.45                   # top rail centre
   box_margin: 0.015              # race box = inside the walls minus this margin
   floor_margin: 0.03
-  box_y: [-0.80, 1.45]           # race box along the race (front gate, rear gate)
+  box_y: [-0.46, 1.08]           # background crop along the race: the rig's span
+  depth_clamp_margin: 0.0        # lower-row cameras keep depth up to the race's centre plane + this
+  depth_clamp_margin_upper: 0.0  # the same for the upper rows
+
+collection:             # one data collection (semkp/synthetic/collection.py): spreads of its draws
+  scans_per_collection: 0        # 0: a cohort is one collection; k: scans i // k share one
+  build_rotation: 1.0            # rig as rebuilt: camera pose vs the design, sd deg per axis
+  build_translation: 0.01        #   and m per axis
+  residual_rotation: 0.12        # calibration residual, sd deg per axis (registration p95 ~7 mm)
+  residual_translation: 0.0016   #   and m per axis
+  kick_probability: 0.03         # per camera: knocked after calibration
+  kick_rotation: 1.0             #   by sd deg per axis
+  kick_translation: 0.01         #   and m per axis
+  kick_onset: 200                #   from a scan index drawn uniformly below this
+  lower_z: 0.015                 # lower rows' height, sd m (how far down the legs they see)
+  box_y: 0.02                    # each end of the background crop, sd m
+  depth_clamp_margin: 0.0        # sd m
+  noise_scale: 0.15              # depth noise multiplier, sd of its log
+  hole_scale: 0.3                # hole patches multiplier, sd of its log
+  flying_scale: 0.3              # flying-pixel rate multiplier, sd of its log
+  missing_frame_max: 0.01        # missing-frame probability, uniform 0..this
+  population_shift: 0.03         # every body-size mean times 1 + N(0, this)
+  hump_shift: 0.05               # hump rate + N(0, this)
+  tail_shift: 0.03               # tail rate + N(0, this)
+  posture_scale: 0.15            # every posture range multiplier, sd of its log
 
 sensor:
   width: 424            # depth image; 848 x 480 is the D435's best mode
@@ -76,7 +102,7 @@ sensor:
   pixel_dropout_top: 0.6 # the real top camera returns few valid pixels (RIG.md shares)
   edge_jump: 0.04       # depth step that makes a pixel a depth edge
   flying_probability: 0.3
-  flying_max_trail: 0.3
+  flying_max_trail: 0.6
   missing_frame_probability: 0.0
 
 filter:

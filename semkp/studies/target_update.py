@@ -34,14 +34,14 @@ def synthetic_scans(count: int, n_points: int, seed: int = 0):
     from scipy.spatial import cKDTree
     from semkp.synthetic.config import parse_config
     from semkp.synthetic.generate import synthesize_scan
-    from semkp.synthetic.rig import cohort_calibration
+    from semkp.synthetic.collection import draw_collection
     conf = Path(__file__).resolve().parents[2] / "conf" / "synthetic"
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
         cfg = compose(config_name="default", overrides=[f"n_points={n_points}", f"seed={seed}"])
     g = parse_config(cfg)
-    calib = cohort_calibration(g.rig, g.seed, "study")
+    coll = draw_collection(g, "study")
     for i in range(count):
-        s = synthesize_scan(g, calib, "study", i)
+        s = synthesize_scan(g, coll, i)
         kpi = cKDTree(s.points).query(s.keypoints)[1]  # keypoints snap to cloud points
         yield s.name, s.points, s.camera, kpi
 

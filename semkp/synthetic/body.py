@@ -288,11 +288,14 @@ def trunk_footprint(p: AnimalParams, n: int = 24) -> np.ndarray:
 def rig_transform(p: AnimalParams, race_center_x: float, floor_z: float,
                   animal_y: float) -> np.ndarray:
     """4x4 animal frame -> rig frame: yaw about the mid-trunk, then the race offsets.
-    The point of shoulder lands at y = animal_y + forward_offset (yaw 0)."""
+    The middle of the trunk (half way from the point of shoulder to the pin bone) lands
+    at y = animal_y + forward_offset (yaw 0): the scan is taken when the animal stands
+    at the rig's middle, so long and short animals spread both ways along the race."""
     k = _landmarks(p)
     pivot = np.array([0.0, 0.3 * k["L"], 0.0])
+    middle = 0.5 * (k["s"] + k["pin"])
     dest = np.array([race_center_x + p.lateral_offset,
-                     pivot[1] - k["s"] + animal_y + p.forward_offset, floor_z])
+                     pivot[1] - middle + animal_y + p.forward_offset, floor_z])
     R = _rot_z(np.radians(p.yaw))
     T = np.eye(4)
     T[:3, :3] = R

@@ -70,13 +70,39 @@ class RigConfig:
     upper_pitch: float
     top_z: float
     top_y: float
-    calibration_rotation: float
-    calibration_translation: float
     kickboard_height: float
     rail_z: float
     box_margin: float
     floor_margin: float
     box_y: tuple
+    depth_clamp_margin: float
+    depth_clamp_margin_upper: float
+
+
+@dataclass(frozen=True)
+class CollectionConfig:
+    """Spreads of the per-collection draws (semkp.synthetic.collection): sds unless
+    said otherwise; degrees, metres, or of the log of a multiplier (`*_scale`)."""
+    scans_per_collection: int
+    build_rotation: float
+    build_translation: float
+    residual_rotation: float
+    residual_translation: float
+    kick_probability: float
+    kick_rotation: float
+    kick_translation: float
+    kick_onset: int
+    lower_z: float
+    box_y: float
+    depth_clamp_margin: float
+    noise_scale: float
+    hole_scale: float
+    flying_scale: float
+    missing_frame_max: float
+    population_shift: float
+    hump_shift: float
+    tail_shift: float
+    posture_scale: float
 
 
 @dataclass(frozen=True)
@@ -130,6 +156,8 @@ class GeneratorConfig:
     animal: AnimalRanges
     posture: PostureRanges
     rig: RigConfig
+    cameras: dict           # camera layout rows -> ids (semkp.cameras.CameraLayout)
+    collection: CollectionConfig
     sensor: SensorConfig
     filter: FilterConfig
     preprocess: PreprocessConfig
@@ -200,6 +228,15 @@ def _section(cls, m: Any, where: str):
     return cls(**{f.name: _value(m[f.name], f.type, f"{where}.{f.name}") for f in fields(cls)})
 
 
+def _cameras(m: Any) -> dict:
+    from semkp.cameras import CameraLayout
+    try:
+        layout = CameraLayout.from_config(m)
+    except SemkpError as e:
+        raise SemkpError(f"synthetic config: cameras: {e.problem}") from None
+    return {k: list(v) for k, v in layout.rows.items()}
+
+
 def _check(ok: bool, message: str) -> None:
     if not ok:
         raise SemkpError(f"synthetic config: {message}")
@@ -214,8 +251,8 @@ def parse_config(cfg: Any) -> GeneratorConfig:
     m = _plain(cfg)
     if not isinstance(m, Mapping):
         raise SemkpError(f"synthetic config: expected a mapping, got {type(m).__name__}")
-    top = {"version", "seed", "n_points", "cohorts", "animal", "posture", "rig", "sensor",
-           "filter", "preprocess"}
+    top = {"version", "seed", "n_points", "cohorts", "animal", "posture", "rig", "cameras",
+           "collection", "sensor", "filter", "preprocess"}
     unknown = sorted(set(m) - top)
     if unknown:
         raise SemkpError(f"synthetic config: unknown key {unknown[0]}")
@@ -238,6 +275,8 @@ def parse_config(cfg: Any) -> GeneratorConfig:
         animal=_section(AnimalRanges, m["animal"], "animal"),
         posture=_section(PostureRanges, m["posture"], "posture"),
         rig=_section(RigConfig, m["rig"], "rig"),
+        cameras=_cameras(m["cameras"]),
+        collection=_section(CollectionConfig, m["collection"], "collection"),
         sensor=_section(SensorConfig, m["sensor"], "sensor"),
         filter=_section(FilterConfig, m["filter"], "filter"),
         preprocess=_section(PreprocessConfig, m["preprocess"], "preprocess"),
@@ -267,8 +306,14 @@ def _validate(g: GeneratorConfig) -> None:
     _check(r.side_x > r.race_width / 2, "rig.side_x must place the cameras outside the race")
     _check(r.top_z > r.floor_z + 1.0, "rig.top_z must be at least 1 m above rig.floor_z")
     _check(len(r.box_y) == 2 and r.box_y[0] < r.box_y[1], "rig.box_y must be [low, high]")
-    _check(r.calibration_rotation >= 0 and r.calibration_translation >= 0,
-           "rig.calibration_* must be >= 0")
+    _check(r.depth_clamp_margin >= 0, "rig.depth_clamp_margin must be >= 0")
+    c = g.collection
+    _check(c.scans_per_collection >= 0 and c.kick_onset >= 0,
+           "collection.scans_per_collection and kick_onset must be >= 0")
+    for f in fields(CollectionConfig):
+        _check(getattr(c, f.name) >= 0, f"collection.{f.name} must be >= 0")
+    _check(c.kick_probability <= 1 and c.missing_frame_max < 1,
+           "collection.kick_probability must be <= 1 and missing_frame_max < 1")
     _check(16 <= s.width <= 4096 and 16 <= s.height <= 4096,
            f"sensor.width/height must be 16..4096 px, got {s.width} x {s.height}")
     _check(s.focal_848 > 0 and s.noise_focal_px > 0 and s.baseline > 0,

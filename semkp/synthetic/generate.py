@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from semkp import io
-from semkp.synthetic.body import build_body, fit_in_race, place_in_rig, rig_transform
+from semkp.synthetic.body import KEYPOINT_MIRROR, build_body, fit_in_race, place_in_rig, rig_transform
 from semkp.synthetic.config import GeneratorConfig, parse_config
 from semkp.synthetic.filters import downsample_keeping, filter_cloud, random_subset
 from semkp.synthetic.params import AnimalParams, sample_animal
-from semkp.synthetic.rig import (N_CAMERAS, TOP_CAMERA, Calibration, Intrinsics,
-                                 cohort_calibration, cohort_seed)
+from semkp.synthetic.collection import Collection, collection_of, draw_collection
+from semkp.synthetic.rig import Intrinsics, cohort_seed
 from semkp.synthetic.scene import race_box_mask, race_mesh
 from semkp.synthetic.sensor import RayScene, capture
 
@@ -56,31 +56,37 @@ def scan_name(cohort: str, index: int) -> str:
 MAX_ATTEMPTS = 6  # draws per scan before settling for the best one (see synthesize_scan)
 
 
-def draw_animal(g: GeneratorConfig, cohort: str, index: int, attempt: int = 0
+def draw_animal(g: GeneratorConfig, coll: Collection, index: int, attempt: int = 0
                 ) -> tuple[AnimalParams, np.random.Generator]:
     """The animal (fitted into the race) and the generator that then drives its sensor
-    noise; both from the seed words (seed, cohort, index[, attempt])."""
-    words = cohort_seed(g.seed, cohort) + [int(index)] + ([int(attempt)] if attempt else [])
+    noise; both from the seed words (seed, cohort, index[, attempt]), drawn from the
+    collection's population."""
+    words = cohort_seed(g.seed, coll.cohort) + [int(index)] + ([int(attempt)] if attempt else [])
     rng = np.random.default_rng(words)
-    p = sample_animal(rng, g.animal, g.posture)
+    p = sample_animal(rng, coll.animal, coll.posture)
     # 1 cm clear of the race box, so the box never cuts the trunk
-    p = fit_in_race(p, g.rig.race_width / 2 - g.rig.box_margin - 0.01)
+    p = fit_in_race(p, coll.rig.race_width / 2 - coll.rig.box_margin - 0.01)
     return p, rng
 
 
-def render_animal(g: GeneratorConfig, calib: Calibration, p: AnimalParams,
-                  rng: np.random.Generator, name: str = "scan") -> SyntheticScan:
-    """The filtered, downsampled merged scan of animal p (see the module docstring)."""
-    r, s = g.rig, g.sensor
+def render_animal(g: GeneratorConfig, coll: Collection, p: AnimalParams,
+                  rng: np.random.Generator, name: str = "scan", index: int = 0
+                  ) -> SyntheticScan:
+    """The filtered, downsampled merged scan of animal p, scan `index` of its cohort
+    (see the module docstring)."""
+    r, s = coll.rig, coll.sensor
     body = place_in_rig(build_body(p), rig_transform(p, r.race_center_x, r.floor_z,
                                                      r.animal_y))
     scene = RayScene([body.mesh, race_mesh(r)])  # geometry 0 = the animal
     intr = Intrinsics.d435(s)
+    cal, depth = coll.calib, coll.max_depth()
+    local = index % g.collection.scans_per_collection if g.collection.scans_per_collection else index
     clouds, ids = [], []
-    for c in range(N_CAMERAS):
-        drop = s.pixel_dropout_top if c == TOP_CAMERA else s.pixel_dropout_side
-        pts = capture(scene, intr, calib.true.R[c], calib.true.t[c], calib.nominal.R[c],
-                      calib.nominal.t[c], s, drop, rng)
+    for c in range(len(cal.nominal.t)):                  # camera ids 0..k-1 (the layout)
+        drop = s.pixel_dropout_top if cal.nominal.row[c] == 2 else s.pixel_dropout_side
+        R, t = cal.render_pose(c, local)
+        pts = capture(scene, intr, R, t, cal.merged.R[c], cal.merged.t[c], s, drop, rng,
+                      max_depth=float(depth[c]))
         clouds.append(pts)
         ids.append(np.full(len(pts), c, np.int64))
     pts, cam = np.concatenate(clouds), np.concatenate(ids)
@@ -103,9 +109,8 @@ def render_animal(g: GeneratorConfig, calib: Calibration, p: AnimalParams,
                          dense_snap=np.sqrt(d2[np.arange(len(clicked)), clicked]), params=p)
 
 
-def synthesize_scan(g: GeneratorConfig, calib: Calibration, cohort: str,
-                    index: int) -> SyntheticScan:
-    """Scan `index` of `cohort` (deterministic for g.seed).
+def synthesize_scan(g: GeneratorConfig, coll: Collection, index: int) -> SyntheticScan:
+    """Scan `index` of the collection's cohort (deterministic for g.seed).
 
     An animal whose keypoints the cameras do not see (a keypoint farther than
     filter.max_keypoint_gap from the filtered cloud: e.g. the leg tops of a short, yawed
@@ -113,8 +118,8 @@ def synthesize_scan(g: GeneratorConfig, calib: Calibration, cohort: str,
     scan; after MAX_ATTEMPTS draws the best one is kept."""
     best = None
     for attempt in range(MAX_ATTEMPTS):
-        p, rng = draw_animal(g, cohort, index, attempt)
-        scan = render_animal(g, calib, p, rng, scan_name(cohort, index))
+        p, rng = draw_animal(g, coll, index, attempt)
+        scan = render_animal(g, coll, p, rng, scan_name(coll.cohort, index), index)
         if best is None or scan.dense_snap.max() < best.dense_snap.max():
             best = scan
         if scan.dense_snap.max() <= g.filter.max_keypoint_gap:
@@ -132,18 +137,29 @@ def write_scan(root: Path, scan: SyntheticScan, render: bool = False) -> None:
                     scan.keypoints, title=scan.name)
 
 
-def _scan_job(g: GeneratorConfig, calib: Calibration, root: Path, cohort: str, index: int,
-              render: bool) -> str:
-    scan = synthesize_scan(g, calib, cohort, index)
+def _scan_job(g: GeneratorConfig, root: Path, cohort: str, index: int, render: bool) -> str:
+    scan = synthesize_scan(g, draw_collection(g, cohort, collection_of(g, index)), index)
     write_scan(root, scan, render)
     return scan.name
 
 
-def _write_calibration(path: Path, calib: Calibration) -> None:
-    data = {"cohort": calib.cohort, "cameras": [
-        {"id": c, "nominal": {"R": calib.nominal.R[c].tolist(), "t": calib.nominal.t[c].tolist()},
-         "true": {"R": calib.true.R[c].tolist(), "t": calib.true.t[c].tolist()}}
-        for c in range(N_CAMERAS)]}
+def _pose(R: np.ndarray, t: np.ndarray) -> dict:
+    return {"R": R.tolist(), "t": t.tolist()}
+
+
+def _write_calibration(path: Path, collections: list[Collection]) -> None:
+    """ROOT/<cohort>/calibration.json: per collection, what was drawn for it and every
+    camera's designed, true (as built), calibrated and kicked poses."""
+    data = {"cohort": collections[0].cohort if collections else None, "collections": [
+        {"index": co.index, "drawn": co.drawn, "cameras": [
+            {"id": c, "side": int(co.calib.nominal.side[c]), "row": int(co.calib.nominal.row[c]),
+             "nominal": _pose(co.calib.nominal.R[c], co.calib.nominal.t[c]),
+             "true": _pose(co.calib.true.R[c], co.calib.true.t[c]),
+             "calibrated": _pose(co.calib.merged.R[c], co.calib.merged.t[c]),
+             "kicked_from_scan": int(co.calib.kick_from[c]),
+             "kicked": _pose(co.calib.kicked_R[c], co.calib.kicked_t[c])}
+            for c in range(len(co.calib.nominal.t))]}
+        for co in collections]}
     with io.atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=1))
 
@@ -158,8 +174,8 @@ def generate_cohort(g: GeneratorConfig, root: str | Path, cohort: str, count: in
     g = parse_config(g)
     log = log or (lambda s: print(s, file=sys.stderr))
     folder = Path(root) / cohort
-    calib = cohort_calibration(g.rig, g.seed, cohort)
-    _write_calibration(folder / "calibration.json", calib)
+    ks = sorted({collection_of(g, i) for i in range(count)})
+    _write_calibration(folder / "calibration.json", [draw_collection(g, cohort, k) for k in ks])
     todo = [i for i in range(count) if overwrite or not (
         (folder / io.CLOUDS / f"{scan_name(cohort, i)}.ply").is_file()
         and (folder / io.ANNOTATIONS / f"{scan_name(cohort, i)}.csv").is_file())]
@@ -167,17 +183,18 @@ def generate_cohort(g: GeneratorConfig, root: str | Path, cohort: str, count: in
                disable=not progress, file=sys.stderr)
     if n_jobs == 1 or len(todo) <= 1:
         for i in tqdm(todo, **bar):
-            _scan_job(g, calib, folder, cohort, i, render)
+            _scan_job(g, folder, cohort, i, render)
     elif todo:
         from joblib import Parallel, delayed
         gen = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            delayed(_scan_job)(g, calib, folder, cohort, i, render) for i in todo)
+            delayed(_scan_job)(g, folder, cohort, i, render) for i in todo)
         for _ in tqdm(gen, **bar):
             pass
     if preprocess and count:
         from semkp.preprocess import preprocess_folder
         pp = g.preprocess
-        summary = preprocess_folder(folder, m=6, n_points=g.n_points, seed=g.seed,
+        summary = preprocess_folder(folder, m=len(KEYPOINT_MIRROR),
+                                    n_points=g.n_points, seed=g.seed,
                                     max_snap_distance=pp.max_snap_distance, n_jobs=n_jobs,
                                     overwrite=overwrite, progress=progress,
                                     target_form=pp.target_form, eps=pp.eps, t_coef=pp.t_coef,

@@ -19,7 +19,7 @@ LEG_FRONT = np.array([False, True, True, False])  # fore legs
 LEG_MIRROR = (3, 2, 1, 0)
 
 # Lengths that scale with the animal's frame size and share its common factor.
-_SIZE_PARAMS = ("hip_height", "body_length", "chest_depth", "rib_width", "hip_width",
+SIZE_PARAMS = ("hip_height", "body_length", "chest_depth", "rib_width", "hip_width",
                 "shoulder_width", "forearm_diameter", "cannon_diameter", "neck_length",
                 "neck_diameter", "head_length", "head_width")
 
@@ -72,10 +72,10 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
     """Draw one animal. The draw order is fixed, so one generator state gives one animal."""
     rho = shape.size_correlation
     common = rng.standard_normal()
-    own = rng.standard_normal(len(_SIZE_PARAMS))
+    own = rng.standard_normal(len(SIZE_PARAMS))
     z = rho * common + np.sqrt(1.0 - rho * rho) * own
     size = {name: _clipped_normal(rng, getattr(shape, name), float(zi))
-            for name, zi in zip(_SIZE_PARAMS, z)}
+            for name, zi in zip(SIZE_PARAMS, z)}
     withers_ratio = _clipped_normal(rng, shape.withers_ratio, rng.standard_normal())
     belly_sag = _clipped_normal(rng, shape.belly_sag, rng.standard_normal())
     has_hump = rng.random() < shape.hump_probability

@@ -1,18 +1,16 @@
-"""The 17-camera D435 rig: intrinsics, nominal poses, and per-cohort calibration.
+"""The 17-camera D435 rig: intrinsics, the designed (nominal) poses, and a data
+collection's rig as built, calibrated and kicked.
 
-Camera ids (the `label` of every point):
-    0..3   right side (-x), lower row, front (-y) to back
-    4..7   right side, upper row
-    8..11  left side (+x), lower row
-    12..15 left side, upper row
-    16     top camera
-Camera frame: x right, y down, z forward (optical axis), metres; a pose (R, t) maps
-camera to rig coordinates, p_rig = R p_cam + t.
+Camera ids (the `label` of every point) come from the camera layout
+(conf/cameras/rig17.yaml: the real rig's ids, top camera 9). Camera frame: x right,
+y down, z forward (optical axis), metres; a pose (R, t) maps camera to rig
+coordinates, p_rig = R p_cam + t.
 
-The rig is rebuilt for every data collection, so each cohort has its own *true* poses
-(the nominal ones perturbed once, seeded by the cohort); scans are rendered from the
-true poses and merged with the nominal ones, which leaves each cohort its own few-mm
-registration error between cameras (RIG.md).
+The rig is rebuilt for every data collection (semkp.synthetic.collection): its true
+poses are the nominal ones moved by centimetres and degrees; its calibration finds
+them up to a residual of a few mm (the merge uses the calibrated poses, which leaves
+the registration error between cameras of docs/RIG.md); a camera kicked during the
+collection renders from a moved pose while the merge keeps its calibrated one.
 """
 from __future__ import annotations
 
@@ -21,11 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from semkp.cameras import ROWS, CameraLayout
+from semkp.errors import SemkpError
 from semkp.synthetic.config import RigConfig, SensorConfig
 
-N_CAMERAS = 17
-TOP_CAMERA = 16
-CALIBRATION_STREAM = 0xCA11B  # seed stream of the cohort calibration (not an animal index)
 
 
 @dataclass(frozen=True)
@@ -66,10 +63,23 @@ class Rig:
 
 @dataclass(frozen=True)
 class Calibration:
-    """A cohort's rig: `true` renders the scans, `nominal` merges them."""
-    cohort: str
+    """A data collection's rig. `nominal` is the design; `true` the rig as built for
+    this collection (it renders the scans); `merged` the poses its calibration found
+    (true plus a residual of a few mm: it merges the scans). A camera kicked after
+    calibration renders from `kicked` (id -> Rig row index into kicked_R/kicked_t)
+    from scan `kick_from[id]` on, while the merge keeps its calibrated pose."""
     nominal: Rig
     true: Rig
+    merged: Rig
+    kicked_R: np.ndarray            # (k,3,3) the pose after a kick (== true where none)
+    kicked_t: np.ndarray            # (k,3)
+    kick_from: np.ndarray           # (k,) int64: first scan index kicked; -1 never
+
+    def render_pose(self, c: int, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t) that camera c renders scan `index` of its collection from."""
+        if 0 <= self.kick_from[c] <= index:
+            return self.kicked_R[c], self.kicked_t[c]
+        return self.true.R[c], self.true.t[c]
 
 
 def look_rotation(forward: np.ndarray, down: np.ndarray) -> np.ndarray:
@@ -81,31 +91,39 @@ def look_rotation(forward: np.ndarray, down: np.ndarray) -> np.ndarray:
     return np.stack([np.cross(y, z), y, z], axis=1)
 
 
-def nominal_rig(r: RigConfig) -> Rig:
+def nominal_rig(r: RigConfig, layout: CameraLayout) -> Rig:
     """The rig as designed: two rows of four cameras on each side of the race, aimed
     across it (lower row level, upper row pitched down), and one camera above the
     race looking down with the image's long (87 deg) axis along the race, so it sees a
-    strip of the back about 1.3 m long (RIG.md)."""
-    R, t, side, row = [], [], [], []
-    ys = r.center_y + r.camera_spacing * (np.arange(4) - 1.5)
-    for s in (-1.0, 1.0):                                   # right (-x), then left
-        for rr, z, pitch in ((0, r.lower_z, r.lower_pitch), (1, r.upper_z, r.upper_pitch)):
-            a = np.radians(pitch)
-            fwd = np.array([-s * np.cos(a), 0.0, -np.sin(a)])  # toward the race centre
-            rot = look_rotation(fwd, np.array([0.0, 0.0, -1.0]))
-            for y in ys:
-                R.append(rot)
-                t.append([r.race_center_x + s * r.side_x, y, z])
-                side.append(s)
-                row.append(rr)
-    R.append(look_rotation(np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])))
-    t.append([r.race_center_x, r.top_y, r.top_z])
-    side.append(0.0)
-    row.append(2)
-    return Rig(np.array(R), np.array(t, float), np.array(side), np.array(row))
+    strip of the back about 1.3 m long. Arrays are indexed by camera id: the layout
+    (conf/cameras/) says which id sits where; its ids must be 0..k-1."""
+    k = layout.n_cameras
+    if not np.array_equal(layout.ids, np.arange(k)):
+        raise SemkpError(f"camera layout: the generator needs camera ids 0..{k - 1}, got "
+                         f"{layout.ids.tolist()}")
+    R, t = np.zeros((k, 3, 3)), np.zeros((k, 3))
+    side, row = np.zeros(k), np.zeros(k, np.int64)
+    for name, ids in layout.rows.items():
+        s, rr = ROWS[name]
+        if rr == 2:                                          # the top camera(s)
+            ys = r.top_y + r.camera_spacing * (np.arange(len(ids)) - (len(ids) - 1) / 2)
+            for i, y in zip(ids, ys):
+                R[i] = look_rotation(np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0]))
+                t[i] = [r.race_center_x, y, r.top_z]
+                side[i], row[i] = 0.0, 2
+            continue
+        z, pitch = (r.lower_z, r.lower_pitch) if rr == 0 else (r.upper_z, r.upper_pitch)
+        a = np.radians(pitch)
+        fwd = np.array([-s * np.cos(a), 0.0, -np.sin(a)])   # toward the race centre
+        rot = look_rotation(fwd, np.array([0.0, 0.0, -1.0]))
+        ys = r.center_y + r.camera_spacing * (np.arange(len(ids)) - (len(ids) - 1) / 2)
+        for i, y in zip(ids, ys):                            # front (low y) to rear
+            R[i], t[i] = rot, [r.race_center_x + s * r.side_x, y, z]
+            side[i], row[i] = s, rr
+    return Rig(R, t, side, row)
 
 
-def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
+def rotvec_matrix(w: np.ndarray) -> np.ndarray:
     """Rodrigues: rotation vectors (k,3) radians -> matrices (k,3,3)."""
     th = np.linalg.norm(w, axis=1)[:, None, None]
     k = w / np.maximum(th[:, :, 0], 1e-15)
@@ -120,13 +138,12 @@ def cohort_seed(seed: int, cohort: str) -> list[int]:
     return [int(seed), zlib.crc32(cohort.encode())]
 
 
-def cohort_calibration(r: RigConfig, seed: int, cohort: str) -> Calibration:
-    """True poses = nominal poses perturbed once for this cohort (rotation about the
-    camera centre, sd `calibration_rotation` degrees per axis, and a translation, sd
-    `calibration_translation` m per axis)."""
-    nom = nominal_rig(r)
-    rng = np.random.default_rng(cohort_seed(seed, cohort) + [CALIBRATION_STREAM])
-    w = rng.normal(0.0, np.radians(r.calibration_rotation), (N_CAMERAS, 3))
-    dt = rng.normal(0.0, r.calibration_translation, (N_CAMERAS, 3))
-    true = Rig(_rotvec_matrix(w) @ nom.R, nom.t + dt, nom.side, nom.row)
-    return Calibration(cohort, nom, true)
+def perturb(rig: Rig, rng: np.random.Generator, rotation_deg: float, translation: float
+            ) -> Rig:
+    """Every camera moved once: a rotation about its own centre (i.i.d. normal rotation
+    vector, sd `rotation_deg` per axis) and a translation (sd `translation` m per axis).
+    Draws 6 numbers per camera whatever the sds are (fixed streams)."""
+    k = len(rig.t)
+    w = rng.normal(0.0, 1.0, (k, 3)) * np.radians(rotation_deg)
+    dt = rng.normal(0.0, 1.0, (k, 3)) * translation
+    return Rig(rotvec_matrix(w) @ rig.R, rig.t + dt, rig.side, rig.row)

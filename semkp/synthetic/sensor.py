@@ -120,12 +120,14 @@ def _near_target(scene: RayScene, intr: Intrinsics, unit: np.ndarray, R: np.ndar
 
 def capture(scene: RayScene, intr: Intrinsics, R_true: np.ndarray, t_true: np.ndarray,
             R_nom: np.ndarray, t_nom: np.ndarray, s: SensorConfig, pixel_dropout: float,
-            rng: np.random.Generator) -> np.ndarray:
+            rng: np.random.Generator, max_depth: float | None = None) -> np.ndarray:
     """One depth frame of one camera as rig-frame points (k,3) float64, metres.
 
     Rendered from the camera's true pose (R_true (3,3), t_true (3,)); back-projected
-    with its nominal pose, as the real merge does, which is where the cohort's
-    registration error comes from."""
+    with its calibrated pose (R_nom, t_nom), as the real merge does, which is where the
+    collection's registration error comes from. `max_depth` (m along the optical axis,
+    default the sensor's max_range) is the front end's depth threshold: what lies
+    beyond it is dropped, flying pixels included."""
     d_cam, length = _camera_rays(intr)
     unit = d_cam / length[:, None]
     live = _near_target(scene, intr, unit, R_true, t_true)
@@ -142,7 +144,8 @@ def capture(scene: RayScene, intr: Intrinsics, R_true: np.ndarray, t_true: np.nd
     angle = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
     g0, g1 = s.grazing
     keep_p = np.clip((g1 - angle) / (g1 - g0), 0.0, 1.0)     # fades out from g0 to g1
-    valid = (np.isfinite(z) & (z >= s.min_range) & (z <= s.max_range)
+    valid = (np.isfinite(z) & (z >= s.min_range)
+             & (z <= (s.max_range if max_depth is None else max_depth))
              & (u_graze < keep_p) & (u_drop >= pixel_dropout) & ~patches)
     zv = z[valid]
     sigma = zv * zv * s.subpixel / (s.noise_focal_px * s.baseline)
