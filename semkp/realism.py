@@ -1,167 +1,173 @@
-"""Realism statistics of a folder of scans: what the cameras cover, how the points are
-shared and spaced, and where the keypoints sit.
+"""`python -m semkp.realism input=DIR [reference=DIR]`: how a folder of scans covers
+the animal, beside another folder.
 
-These are the numbers that tell a simulated rig from a real one (docs/RIG.md, "What a
-real merged scan covers"): a real merged scan ends just below the leg tops, holds no
-head, and each side camera's points stay on its own side of the animal. They need only
-what every scan of the original layout has (points, camera ids, annotated keypoints),
-so the same functions measure a user's real scans, a synthetic preset, the tests and
-`experiments/synthetic/REALISM.md`. `python -m semkp.realism` (semkp/realism_cli.py)
-prints them for one folder beside another.
-
-Frame: metres, x lateral (right side at -x), y along the animal (head toward -y), z up.
+Per folder (the original layout: DIR/clouds/NAME.ply with camera labels and
+DIR/annotations/NAME.csv), the statistics of semkp.scan_stats for every scan, then a
+table of cohort means with the per-scan range beside them, written as markdown and
+JSON, and a PNG of the per-scan distributions of both folders. A user with another rig
+measures their real scans and a synthetic preset with it, and tunes the generator
+until the columns agree. A scan that cannot be read is reported on one line and left
+out; the exit status is then 1.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+import sys
+from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from semkp import io
 from semkp.cameras import CameraLayout
+from semkp.errors import SemkpError
 from semkp.scan import KeypointSchema
+from semkp.scan_stats import scan_stats, summarize
 
-#: The coverage thresholds of the real-rig table (metres).
-BELOW_LEG_TOPS = 0.10      # "points more than 10 cm below the mean leg-top height"
-BEYOND_NECK_HIP = 0.20     # "more than 20 cm ahead of the neck / behind the hip"
-LOW_Z = -0.75              # "points below z = -0.75 m"
-
-
-@dataclass(frozen=True)
-class KeypointRoles:
-    """Column indices of the keypoint roles the statistics use: leg tops (any name
-    containing 'leg'), the left and right ones, and hip / neck (None when the schema
-    has no keypoint of that name)."""
-    legs: tuple
-    left_legs: tuple
-    right_legs: tuple
-    hip: int | None
-    neck: int | None
-
-    @classmethod
-    def of(cls, schema: KeypointSchema) -> "KeypointRoles":
-        n = schema.names
-        legs = tuple(j for j, s in enumerate(n) if "leg" in s)
-        return cls(legs=legs,
-                   left_legs=tuple(j for j in legs if schema.left_token in n[j]),
-                   right_legs=tuple(j for j in legs if schema.right_token in n[j]),
-                   hip=n.index("hip") if "hip" in n else None,
-                   neck=n.index("neck") if "neck" in n else None)
-
-
-def leg_top_height(keypoints: np.ndarray, roles: KeypointRoles) -> float:
-    """Mean z of the leg-top keypoints (m). keypoints (m,3)."""
-    return float(keypoints[list(roles.legs), 2].mean())
+#: (key, label, unit): the rows of the table, in order. Units: "cm", "%", "mm", "m".
+ROWS = [
+    ("legtop_minus_p1z", "mean leg-top height minus the 1st percentile of z", "cm"),
+    ("below_legtops", "points more than 10 cm below the mean leg-top height", "%"),
+    ("below_low_z", "points below z = -0.75 m", "%"),
+    ("ahead_of_neck", "points more than 20 cm ahead of the neck (along -y)", "%"),
+    ("behind_hip", "points more than 20 cm behind the hip (along +y)", "%"),
+    ("own_side", "side cameras' points on their camera's side of the midline", "%"),
+    ("lower_z_min", "lowest z seen by the lower side cameras", "m"),
+    ("lower_z_max", "highest z seen by the lower side cameras", "m"),
+    ("top_share", "top camera share of the points", "%"),
+    ("upper_share", "upper side camera share (per camera)", "%"),
+    ("lower_share", "lower side camera share (per camera)", "%"),
+    ("cameras", "cameras present", ""),
+    ("nn_median", "nearest-neighbour spacing, median", "mm"),
+    ("nn_p90", "nearest-neighbour spacing, 90th percentile", "mm"),
+    ("extent_x", "bounding box x", "m"),
+    ("extent_y", "bounding box y", "m"),
+    ("extent_z", "bounding box z", "m"),
+    ("z_min", "lowest point z", "m"),
+    ("leg_left_right", "leg tops left-right", "m"),
+    ("leg_fore_hind", "leg tops fore-hind", "m"),
+    ("hip_neck", "hip to neck", "m"),
+    ("legs_below_hip_neck", "leg tops below hip/neck", "m"),
+]
+_SCALE = {"cm": 100.0, "%": 100.0, "mm": 1000.0, "m": 1.0, "": 1.0}
 
 
-def midline_x(keypoints: np.ndarray, roles: KeypointRoles) -> float:
-    """x of the animal's midline: mid-way between its left and right leg tops (m)."""
-    return 0.5 * float(keypoints[list(roles.left_legs), 0].mean()
-                       + keypoints[list(roles.right_legs), 0].mean())
+def folder_stats(folder: str | Path, schema: KeypointSchema, layout: CameraLayout,
+                 limit: int | None = None, log=None) -> tuple[list[dict], list[str]]:
+    """Per-scan statistics of DIR/clouds/*.ply with DIR/annotations/*.csv; and the
+    one-line reasons of the scans that failed (a bad file, no annotation)."""
+    folder = Path(folder)
+    clouds = sorted((folder / io.CLOUDS).glob("*.ply"))
+    if not clouds:
+        raise SemkpError("no scans: expected DIR/clouds/*.ply (the original layout)", folder)
+    stats, failed = [], []
+    for ply in clouds[:limit] if limit else clouds:
+        try:
+            csv = folder / io.ANNOTATIONS / f"{ply.stem}.csv"
+            if not csv.is_file():
+                raise SemkpError("no annotation", csv)
+            cloud = io.read_ply(ply)
+            kp = io.read_annotations(csv, schema.m)
+            cam = cloud.get("camera")
+            if cam is None:
+                raise SemkpError("no camera labels (vertex property 'label')", ply)
+            s = scan_stats(cloud["points"], cam, kp, schema, layout)
+            ext = s.pop("extent")
+            s.update(extent_x=ext[0], extent_y=ext[1], extent_z=ext[2])
+            stats.append(s)
+        except SemkpError as e:
+            failed.append(str(e))
+            if log:
+                log(f"FAILED {e}")
+    return stats, failed
 
 
-def scan_coverage(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
-                  roles: KeypointRoles, layout: CameraLayout) -> dict:
-    """The coverage quantities of one scan (a dict of floats; shares in [0, 1]).
-
-    points (n,3) m, camera (n,) ids, keypoints (m,3) m (annotated, schema order).
-    - legtop_minus_p1z: mean leg-top height minus the cloud's 1st percentile of z (m)
-    - below_legtops: share of points more than 10 cm below the mean leg-top height
-    - below_low_z: share of points below z -0.75 m
-    - ahead_of_neck / behind_hip: share more than 20 cm ahead of the neck along -y /
-      behind the hip along +y (nan without such keypoints)
-    - own_side: share of the side cameras' points on their camera's side of the
-      animal's midline; lower_z_min / lower_z_max: z range of the lower rows' points
-    """
-    z = points[:, 2]
-    leg_z = leg_top_height(keypoints, roles)
-    out = {"legtop_minus_p1z": leg_z - float(np.percentile(z, 1)),
-           "below_legtops": float(np.mean(z < leg_z - BELOW_LEG_TOPS)),
-           "below_low_z": float(np.mean(z < LOW_Z)),
-           "ahead_of_neck": float("nan"), "behind_hip": float("nan")}
-    if roles.neck is not None:
-        out["ahead_of_neck"] = float(np.mean(points[:, 1] < keypoints[roles.neck, 1]
-                                             - BEYOND_NECK_HIP))
-    if roles.hip is not None:
-        out["behind_hip"] = float(np.mean(points[:, 1] > keypoints[roles.hip, 1]
-                                          + BEYOND_NECK_HIP))
-    known = np.isin(camera, layout.ids)
-    side = np.zeros(len(camera), np.int64)
-    side[known] = layout.side(camera[known])
-    row = np.full(len(camera), -1, np.int64)
-    row[known] = layout.row(camera[known])
-    on_side = side != 0
-    mid = midline_x(keypoints, roles)
-    out["own_side"] = (float(np.mean(side[on_side] * (points[on_side, 0] - mid) > 0))
-                       if on_side.any() else float("nan"))
-    lower = row == 0
-    out["lower_z_min"] = float(z[lower].min()) if lower.any() else float("nan")
-    out["lower_z_max"] = float(z[lower].max()) if lower.any() else float("nan")
-    return out
+def _cell(summary: dict, key: str, unit: str) -> str:
+    if key not in summary:
+        return "-"
+    v, f = summary[key], _SCALE[unit]
+    fmt = "{:.0f}" if unit == "" else ("{:.2f}" if unit in ("m", "%") else "{:.1f}")
+    return (f"{fmt.format(v['mean'] * f)} ({fmt.format(v['min'] * f)}..{fmt.format(v['max'] * f)})"
+            + (f" {unit}" if unit else ""))
 
 
-def scan_shape(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
-               roles: KeypointRoles, layout: CameraLayout) -> dict:
-    """Shares, spacing, extent and keypoint geometry of one scan.
-
-    - top_share / upper_share / lower_share: mean point share per camera of each kind
-    - cameras: number of cameras present; nn_median / nn_p90: nearest-neighbour
-      spacing (m); extent (3,) bounding-box size (m); z_min / z_max (m)
-    - leg_left_right, leg_fore_hind, hip_neck (m): mean spacings of the keypoints;
-      legs_below_hip_neck (m): mean height of hip and neck above the mean leg top
-    """
-    n = len(points)
-    present, counts = np.unique(camera, return_counts=True)
-    share = dict(zip(present.tolist(), (counts / n).tolist()))
-    kind = lambda row: [share.get(i, 0.0) for name, ids in layout.rows.items()
-                        for i in ids if name.endswith(row)]
-    d, _ = cKDTree(points).query(points, k=2)
-    kp = keypoints
-    out = {"top_share": float(np.mean(kind("top"))), "upper_share": float(np.mean(kind("upper"))),
-           "lower_share": float(np.mean(kind("lower"))), "cameras": int(len(present)),
-           "nn_median": float(np.median(d[:, 1])), "nn_p90": float(np.percentile(d[:, 1], 90)),
-           "extent": np.ptp(points, axis=0).tolist(),
-           "z_min": float(points[:, 2].min()), "z_max": float(points[:, 2].max())}
-    L, R = list(roles.left_legs), list(roles.right_legs)
-    if len(L) == len(R) == 2 and roles.hip is not None and roles.neck is not None:
-        # pairs by position along the body: the fore leg of a side has the lower y
-        Lf, Lh = sorted(L, key=lambda j: kp[j, 1])
-        Rf, Rh = sorted(R, key=lambda j: kp[j, 1])
-        out["leg_left_right"] = float(0.5 * (np.linalg.norm(kp[Lf] - kp[Rf])
-                                             + np.linalg.norm(kp[Lh] - kp[Rh])))
-        out["leg_fore_hind"] = float(0.5 * (np.linalg.norm(kp[Lf] - kp[Lh])
-                                            + np.linalg.norm(kp[Rf] - kp[Rh])))
-        out["hip_neck"] = float(np.linalg.norm(kp[roles.hip] - kp[roles.neck]))
-        out["legs_below_hip_neck"] = float(kp[[roles.hip, roles.neck], 2].mean()
-                                           - kp[list(roles.legs), 2].mean())
-    return out
+def markdown(columns: list[tuple[str, dict]]) -> str:
+    """The side-by-side table: per column (label, summary) the cohort mean (per-scan
+    min..max)."""
+    head = "| quantity | " + " | ".join(f"{name} ({s['n_scans']} scans)" for name, s in columns) + " |"
+    lines = [head, "|---|" + "---|" * len(columns)]
+    for key, label, unit in ROWS:
+        lines.append(f"| {label} | " + " | ".join(_cell(s, key, unit) for _, s in columns) + " |")
+    return "\n".join(lines) + "\n"
 
 
-def scan_stats(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
-               schema: KeypointSchema, layout: CameraLayout | None = None) -> dict:
-    """Every statistic of one scan: `scan_coverage` and `scan_shape` merged."""
-    layout = layout or CameraLayout.default()
-    roles = KeypointRoles.of(schema)
-    points = np.asarray(points, np.float64)
-    keypoints = np.asarray(keypoints, np.float64)
-    camera = np.asarray(camera, np.int64)
-    return {**scan_coverage(points, camera, keypoints, roles, layout),
-            **scan_shape(points, camera, keypoints, roles, layout)}
+def plot(path: Path, columns: list[tuple[str, list[dict]]]) -> None:
+    """A grid of per-scan distributions (one panel per row of the table), folders
+    overlaid."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [r for r in ROWS if r[0] != "cameras"]
+    ncol = 4
+    nrow = int(np.ceil(len(keys) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 2.6 * nrow), constrained_layout=True)
+    for ax, (key, label, unit) in zip(axes.flat, keys):
+        vals = [np.array([s[key] for s in st if np.isfinite(s[key])]) * _SCALE[unit]
+                for _, st in columns]
+        allv = np.concatenate(vals) if vals else np.zeros(0)
+        if allv.size:
+            lo, hi = float(allv.min()), float(allv.max())
+            bins = np.linspace(lo, hi if hi > lo else lo + 1e-6, 25)
+            for (name, _), v in zip(columns, vals):
+                if len(v) == 1:
+                    ax.axvline(v[0], lw=2, label=name, color="k")
+                else:
+                    ax.hist(v, bins=bins, alpha=0.55, label=name)
+        ax.set_title(label, fontsize=8)
+        ax.set_xlabel(unit, fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    with io.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
 
 
-def summarize(stats: list[dict]) -> dict:
-    """Per statistic over scans: {"mean", "min", "max"} (the extent per axis: lists).
-    nan values (a scan without that keypoint) are left out of the summary."""
-    out = {}
-    for key in stats[0]:
-        a = np.array([s[key] for s in stats], np.float64)
-        if a.ndim == 1:
-            a = a[np.isfinite(a)]
-            if a.size == 0:
-                continue
-            out[key] = {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max())}
-        else:
-            out[key] = {"mean": a.mean(0).tolist(), "min": a.min(0).tolist(),
-                        "max": a.max(0).tolist()}
-    out["n_scans"] = len(stats)
-    return out
+def main(cfg) -> int:
+    log = lambda s: print(s, file=sys.stderr)
+    try:
+        if cfg.input is None:
+            raise SemkpError("input=DIR is required (a folder with clouds/ and annotations/)")
+        schema = KeypointSchema.from_config(cfg.keypoints)
+        layout = CameraLayout.from_config(cfg.cameras)
+        folders = [(cfg.label or Path(cfg.input).name, Path(cfg.input))]
+        if cfg.reference is not None:
+            folders.append((cfg.reference_label or Path(cfg.reference).name, Path(cfg.reference)))
+        per_scan, failed = [], []
+        for name, folder in folders:
+            st, bad = folder_stats(folder, schema, layout, cfg.limit, log)
+            if not st:
+                raise SemkpError("no readable scan", folder)
+            per_scan.append((name, st))
+            failed += bad
+        summaries = [(name, summarize(st)) for name, st in per_scan]
+        out = Path(cfg.out) if cfg.out else Path(cfg.input) / "realism"
+        out.mkdir(parents=True, exist_ok=True)
+        text = markdown(summaries)
+        with io.atomic_path(out / "realism.md") as tmp:
+            tmp.write_text(text)
+        with io.atomic_path(out / "realism.json") as tmp:
+            tmp.write_text(json.dumps({n: s for n, s in summaries}, indent=1))
+        plot(out / "realism.png", per_scan)
+    except SemkpError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(text)
+    print(f"written: {out}/realism.md, realism.json, realism.png", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    from semkp.cli import hydra_entry
+    hydra_entry("realism", main)

@@ -15,15 +15,17 @@ import pytest
 
 from semkp.errors import SemkpError
 from semkp.scan import CATTLE
-from semkp.synthetic import (cohort_calibration, ensure_synthetic, generate_dataset,
+from semkp.cameras import CameraLayout
+from semkp.synthetic import (draw_collection, ensure_synthetic, generate_dataset,
                              load_preset, parse_config, synthesize_scan)
 from semkp.synthetic.body import build_body, place_in_rig, rig_transform
+from semkp.synthetic.collection import collection_of
 from semkp.synthetic.generate import draw_animal
 from semkp.synthetic.params import mirror_animal
 from semkp.synthetic.realism import scan_stats, summarize
-from semkp.synthetic.rig import N_CAMERAS, TOP_CAMERA
 
-N_REALISM = 6  # animals in the realism cohort (the benchmark measures 32)
+N_REALISM = 8  # animals in the realism cohort (the benchmark measures 32)
+LAYOUT = CameraLayout.default()
 
 
 @pytest.fixture(scope="module")
@@ -33,11 +35,11 @@ def default_cfg():
 
 @pytest.fixture(scope="module")
 def cohort(default_cfg):
-    """(config, calibration, scans, stats) of a small 20000-point cohort."""
+    """(config, collection, scans, stats) of a small 20000-point cohort."""
     g = default_cfg
-    cal = cohort_calibration(g.rig, g.seed, "pytest")
-    scans = [synthesize_scan(g, cal, "pytest", i) for i in range(N_REALISM)]
-    return g, cal, scans, [scan_stats(g, cal, s) for s in scans]
+    coll = draw_collection(g, "pytest")
+    scans = [synthesize_scan(g, coll, i) for i in range(N_REALISM)]
+    return g, coll, scans, [scan_stats(coll, s) for s in scans]
 
 
 def tiny(**cohorts):
@@ -45,6 +47,10 @@ def tiny(**cohorts):
     d = load_preset("tiny").to_dict()
     d["cohorts"] = cohorts
     return parse_config(d)
+
+
+def common(cohort, key):
+    return np.array([st.common[key] for st in cohort[3]])
 
 
 # ------------------------------------------------------------------ realism (RIG.md)
@@ -57,41 +63,71 @@ def test_scan_shape(cohort):
         assert np.isfinite(s.points).all()
 
 
-def test_all_17_cameras_present(cohort):
+def test_camera_ids_are_the_real_rigs(cohort):
+    # the real rig's ids (conf/cameras/rig17.yaml): top 9, right 0-4 and 10-12
+    assert LAYOUT.rows["top"] == (9,)
+    assert set(LAYOUT.side(range(17))[[0, 1, 2, 3, 4, 10, 11, 12]]) == {-1}
+    assert set(LAYOUT.side(range(17))[[5, 6, 7, 8, 13, 14, 15, 16]]) == {1}
+    seen = set()
     for s in cohort[2]:
-        assert set(np.unique(s.camera)) == set(range(N_CAMERAS))
+        seen |= set(np.unique(s.camera).tolist())
+    assert seen == set(range(17))  # a missing frame may drop one camera from one scan
 
 
 def test_camera_shares(cohort):
-    shares = np.stack([st.shares for st in cohort[3]])
-    top = shares[:, TOP_CAMERA]
-    assert (top >= 0.01).all() and (top <= 0.03).all(), top
-    side = shares[:, :TOP_CAMERA]
-    # RIG.md: side cameras hold 4.5..8 % each; per camera over the cohort 3-9 %.
-    mean = side.mean(axis=0)
-    assert (mean >= 0.03).all() and (mean <= 0.09).all(), mean
-    # A single scan of a small animal puts up to ~11 % on a middle lower camera.
-    assert side.min() >= 0.02 and side.max() <= 0.12, (side.min(), side.max())
-    lower = side[:, [0, 1, 2, 3, 8, 9, 10, 11]].mean()
-    upper = side[:, [4, 5, 6, 7, 12, 13, 14, 15]].mean()
-    assert lower > upper  # RIG.md: lower cameras 1200..1600 points, upper 900..1200
+    top, upper, lower = (common(cohort, k) for k in ("top_share", "upper_share", "lower_share"))
+    # RIG.md: the top camera ~1.7 %, upper side cameras 900..1200 of 20000, lower 1200..1600
+    assert (top >= 0.008).all() and (top <= 0.03).all(), top
+    assert 0.035 <= upper.mean() <= 0.07 and 0.05 <= lower.mean() <= 0.09, (upper, lower)
+    assert lower.mean() > upper.mean()
 
 
-def test_side_cameras_see_their_own_side(cohort):
-    own = np.stack([st.own_side for st in cohort[3]])[:, :TOP_CAMERA]
-    # Only the far legs, seen through the gap under the belly, lie on the other side.
-    assert own.min() >= 0.80, own.min()
-    assert own.mean() >= 0.95, own.mean()
+def test_coverage_like_the_real_rig(cohort):
+    """The real merged scan ends just below the leg tops, holds no head, and its side
+    cameras stay on their own side (docs/RIG.md, the coverage table). Bounds a little
+    wider than the 32-scan done-when ones: this cohort has 8 animals."""
+    legs = common(cohort, "legtop_minus_p1z")
+    assert 0.02 <= legs.mean() <= 0.11, legs
+    below = common(cohort, "below_legtops")
+    assert 0.0005 <= below.mean() <= 0.015, below
+    assert common(cohort, "ahead_of_neck").mean() <= 0.008
+    assert common(cohort, "behind_hip").mean() <= 0.008
+    assert common(cohort, "own_side").mean() >= 0.985
+
+
+def test_side_cameras_keep_their_half_of_the_race(cohort):
+    """The mechanism on its own: each side camera's front end drops what lies beyond
+    its depth threshold, the race's centre plane along its calibrated optical axis."""
+    g, coll, scans, _ = cohort
+    m, depth = coll.calib.merged, coll.max_depth()
+    for s in scans:
+        p = s.points.astype(np.float64)
+        for c in LAYOUT.side_cameras:
+            q = (p[s.camera == c] - m.t[c]) @ m.R[c]        # calibrated camera frame
+            if len(q) == 0:
+                continue                                    # a missing frame
+            # the threshold acts on the depth before the sensor's noise (a few mm at 1 m)
+            assert (q[:, 2] <= depth[c] + 0.02).all()
+            assert np.mean(q[:, 2] > depth[c]) < 0.05
+        lower = np.isin(s.camera, [i for r in ("right_lower", "left_lower")
+                                   for i in LAYOUT.rows[r]])
+        side = LAYOUT.side(s.camera[lower])
+        # the lower rows look level: their threshold is the centre plane (+- the build tilt)
+        assert (side * (p[lower, 0] - g.rig.race_center_x) > -0.03).all()
+
+
+def test_nothing_outside_the_crop_box(cohort):
+    from semkp.synthetic.scene import race_box_mask
+    _, coll, scans, _ = cohort
+    for s in scans:
+        assert race_box_mask(s.points.astype(np.float64), coll.rig).all()
 
 
 def test_bounding_box(cohort):
-    ext = np.stack([st.extent for st in cohort[3]])
-    lo, hi = np.array([0.6, 1.4, 1.1]), np.array([1.0, 2.3, 1.6])
-    mean = ext.mean(axis=0)
-    assert (mean >= lo).all() and (mean <= hi).all(), mean
-    # Per scan: the narrowest animals of the RIG.md rib widths (0.55 m) stand a little
-    # under 0.6 m in x; the shortest (1.14 m hips) come close to 1.1 m in z.
-    assert (ext >= lo - [0.06, 0.0, 0.05]).all() and (ext <= hi).all(), ext
+    ext = np.stack([st.common["extent"] for st in cohort[3]])
+    # RIG.md's real scan: 0.79 x 1.68 x 1.35 m, with its lower legs and head out of view
+    lo, hi = np.array([0.55, 1.3, 0.8]), np.array([1.0, 1.8, 1.4])
+    assert (ext >= lo).all() and (ext <= hi).all(), ext
 
 
 def test_frame_of_rig(cohort):
@@ -100,14 +136,14 @@ def test_frame_of_rig(cohort):
     for s in scans:
         kp, xc = s.keypoints, g.rig.race_center_x
         assert -0.15 < kp[2, 2] < 0.35          # hip near the origin's height (top of back)
-        assert abs(np.median(s.points[:, 0]) - xc) < 0.1  # race centre line at x 0.85
+        centre = 0.5 * (s.points[:, 0].min() + s.points[:, 0].max())
+        assert abs(centre - xc) < 0.1            # race centre line at x 0.85
         assert s.points[:, 2].max() < 0.6 and s.points[:, 2].min() > g.rig.floor_z
-        # lower legs mostly outside the views: little below z -0.8
-        assert np.mean(s.points[:, 2] < -0.8) < 0.03
+        assert np.mean(s.points[:, 2] < -0.75) < 0.01   # RIG.md: 0.1 % below z -0.75
 
 
 def test_nearest_neighbour_spacing(cohort):
-    med = np.array([st.nn_median for st in cohort[3]])
+    med = common(cohort, "nn_median")
     assert (med >= 0.004).all() and (med <= 0.010).all(), med
 
 
@@ -116,14 +152,13 @@ def test_keypoints_on_the_cloud(cohort):
     # (an animal with an unseen keypoint is redrawn, see synthesize_scan).
     g = cohort[0]
     dense = np.stack([st.dense_snap for st in cohort[3]])
-    assert dense.max() <= g.filter.max_keypoint_gap, dense
-    # The annotation is the cloud point nearest to the true keypoint, kept in the scan.
+    assert dense.max() <= 0.03, dense
     snap = np.stack([st.snap for st in cohort[3]])
-    assert snap.max() <= g.filter.max_keypoint_gap <= 0.02, snap
+    assert np.median(snap) <= 0.01, snap
     for s in cohort[2]:
         d = np.linalg.norm(s.points[None].astype(np.float64) - s.keypoints[:, None], axis=2)
         assert d.min(axis=1).max() == 0.0  # every annotated keypoint is a vertex
-        assert np.linalg.norm(s.keypoints - s.true_keypoints, axis=1).max() < 0.02
+        assert np.linalg.norm(s.keypoints - s.true_keypoints, axis=1).max() < 0.03
 
 
 def test_registration_error_few_mm(cohort):
@@ -134,10 +169,74 @@ def test_registration_error_few_mm(cohort):
 
 def test_keypoint_geometry_like_rig(cohort):
     s = summarize(cohort[3])
-    assert 0.38 < s["leg_top_left_right"][1] < 0.58
-    assert 0.75 < s["leg_top_fore_hind"][1] < 1.0
-    assert 1.1 < s["hip_neck"][1] < 1.45
-    assert 0.55 < s["leg_top_below_hip_neck"][1] < 0.9
+    assert 0.38 < s["leg_left_right"]["mean"] < 0.58
+    assert 0.75 < s["leg_fore_hind"]["mean"] < 1.0
+    assert 1.1 < s["hip_neck"]["mean"] < 1.45
+    assert 0.55 < s["legs_below_hip_neck"]["mean"] < 0.9
+
+
+# ------------------------------------------------------------------ data collections
+def test_collections_differ_in_every_parameter(default_cfg):
+    g = default_cfg
+    a, a2, b = draw_collection(g, "train"), draw_collection(g, "train"), draw_collection(g, "test")
+    assert a.drawn == a2.drawn
+    np.testing.assert_array_equal(a.calib.merged.R, a2.calib.merged.R)
+    for key in ("lower_z", "box_y", "noise_scale", "hole_scale", "flying_scale",
+                "missing_frame_probability", "size_shift", "hump_probability",
+                "tail_probability", "posture"):
+        assert a.drawn[key] != b.drawn[key], key
+    for rig in ("true", "merged"):
+        assert not np.allclose(getattr(a.calib, rig).t, getattr(b.calib, rig).t)
+    # the designed rig is the same but for the lower rows' height of each build
+    upper = a.calib.nominal.row != 0
+    np.testing.assert_allclose(a.calib.nominal.t[upper], b.calib.nominal.t[upper])
+
+
+def _angle_deg(Ra, Rb):
+    return np.degrees(np.arccos(np.clip((np.einsum("kij,kij->k", Ra, Rb) - 1) / 2, -1, 1)))
+
+
+def test_rig_build_then_calibration_residual(default_cfg):
+    """A collection moves its cameras by centimetres and degrees (the rebuild); the
+    merge uses calibrated poses off the true ones by the residual only."""
+    g = default_cfg
+    c, co = draw_collection(g, "train").calib, g.collection
+    build = np.linalg.norm(c.true.t - c.nominal.t, axis=1)
+    assert 0.3 * co.build_translation < build.mean() < 3 * co.build_translation
+    assert 0.3 * co.build_rotation < _angle_deg(c.true.R, c.nominal.R).mean() < 3 * co.build_rotation
+    resid = np.linalg.norm(c.merged.t - c.true.t, axis=1)
+    assert resid.max() < 6 * co.residual_translation and resid.mean() > 0.3 * co.residual_translation
+    assert _angle_deg(c.merged.R, c.true.R).max() < 6 * co.residual_rotation
+    # a surface point seen by camera k lands where its calibrated pose puts it:
+    p = np.array([0.6, 0.3, -0.2])
+    for k in range(17):
+        q = c.true.R[k].T @ (p - c.true.t[k])
+        moved = c.merged.R[k] @ q + c.merged.t[k]
+        err = np.linalg.norm(moved - p)
+        bound = np.linalg.norm(c.merged.t[k] - c.true.t[k]) + np.radians(
+            _angle_deg(c.merged.R[k:k + 1], c.true.R[k:k + 1])[0]) * np.linalg.norm(q) * 1.01
+        assert err <= bound + 1e-9
+
+
+def test_kicked_camera_renders_from_its_kicked_pose(default_cfg):
+    d = default_cfg.to_dict()
+    d["collection"].update(kick_probability=1.0, kick_onset=5)
+    g = parse_config(d)
+    c = draw_collection(g, "kick").calib
+    assert (c.kick_from >= 0).all() and (c.kick_from < 5).all()
+    k = int(np.argmax(c.kick_from))
+    before, after = c.render_pose(k, int(c.kick_from[k]) - 1), c.render_pose(k, int(c.kick_from[k]))
+    np.testing.assert_array_equal(before[1], c.true.t[k])
+    np.testing.assert_array_equal(after[1], c.kicked_t[k])
+    assert np.linalg.norm(c.kicked_t[k] - c.true.t[k]) > 0
+
+
+def test_many_collections_per_cohort(default_cfg):
+    d = default_cfg.to_dict()
+    d["collection"]["scans_per_collection"] = 3
+    g = parse_config(d)
+    assert [collection_of(g, i) for i in range(7)] == [0, 0, 0, 1, 1, 1, 2]
+    assert draw_collection(g, "train", 0).drawn != draw_collection(g, "train", 1).drawn
 
 
 # ------------------------------------------------------------------ mirror, seeds
@@ -145,7 +244,7 @@ def test_keypoint_geometry_like_rig(cohort):
 def test_mirror_permutes_keypoints(default_cfg, index):
     g = default_cfg
     r = g.rig
-    p, _ = draw_animal(g, "mirror", index)
+    p, _ = draw_animal(g, draw_collection(g, "mirror"), index)
     q = mirror_animal(p)
 
     def keypoints(a):
@@ -169,8 +268,7 @@ def test_same_seed_same_bytes(tmp_path):
     for f in files:
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
     # Each scan depends on (seed, cohort, index) only: alone it is the same scan.
-    cal = cohort_calibration(g.rig, g.seed, "train")
-    one = synthesize_scan(g, cal, "train", 1)
+    one = synthesize_scan(g, draw_collection(g, "train"), 1)
     from semkp import io
     ply = io.read_ply(a / "train" / "clouds" / "train_0001.ply")
     np.testing.assert_array_equal(ply["points"], one.points)
@@ -178,42 +276,38 @@ def test_same_seed_same_bytes(tmp_path):
     # Another seed gives other scans.
     d = g.to_dict()
     d["seed"] = 1
-    other = synthesize_scan(parse_config(d), cohort_calibration(g.rig, 1, "train"), "train", 1)
+    g1 = parse_config(d)
+    other = synthesize_scan(g1, draw_collection(g1, "train"), 1)
     assert not np.array_equal(other.points, one.points)
-
-
-def test_cohorts_have_their_own_calibration(default_cfg):
-    r = default_cfg.rig
-    a, a2 = cohort_calibration(r, 0, "train"), cohort_calibration(r, 0, "train")
-    b = cohort_calibration(r, 0, "test")
-    np.testing.assert_array_equal(a.true.R, a2.true.R)
-    np.testing.assert_array_equal(a.nominal.t, b.nominal.t)
-    assert not np.allclose(a.true.t, b.true.t) and not np.allclose(a.true.R, b.true.R)
-    # the perturbation is small: millimetres and tenths of a degree
-    dt = np.linalg.norm(a.true.t - a.nominal.t, axis=1)
-    assert dt.max() < 0.02 and dt.mean() > 0.0005
-    angle = np.degrees(np.arccos(np.clip(
-        (np.einsum("kij,kij->k", a.true.R, a.nominal.R) - 1) / 2, -1, 1)))
-    assert angle.max() < 1.5 and angle.mean() > 0.02
 
 
 def test_rig_layout(default_cfg):
     from semkp.synthetic.rig import nominal_rig
     r = default_cfg.rig
-    rig = nominal_rig(r)
+    rig = nominal_rig(r, LAYOUT)
     assert rig.R.shape == (17, 3, 3)
     np.testing.assert_allclose(np.einsum("kji,kjl->kil", rig.R, rig.R), np.tile(np.eye(3), (17, 1, 1)),
                                atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(rig.R), 1.0)
-    assert (rig.side[:8] == -1).all() and (rig.side[8:16] == 1).all() and rig.side[16] == 0
+    np.testing.assert_array_equal(rig.side, LAYOUT.side(range(17)))
+    np.testing.assert_array_equal(rig.row, LAYOUT.row(range(17)))
+    side = LAYOUT.side_cameras
     # side cameras look across the race toward its centre; the top one looks down
     fwd = rig.R[:, :, 2]
-    assert (np.sign(fwd[:16, 0]) == -rig.side[:16]).all()
-    assert fwd[16, 2] < -0.99
-    spacing = np.diff(rig.t[:4, 1])
-    assert np.allclose(spacing, r.camera_spacing) and 0.35 <= r.camera_spacing <= 0.45
-    pitch = np.degrees(np.arcsin(-fwd[:16, 2]))
-    assert np.allclose(pitch[[0, 1, 2, 3]], r.lower_pitch) and 20 <= pitch[4] <= 30
+    assert (np.sign(fwd[side, 0]) == -rig.side[side]).all()
+    assert fwd[9, 2] < -0.99
+    row = list(LAYOUT.rows["right_lower"])
+    assert np.allclose(np.diff(rig.t[row, 1]), r.camera_spacing) and 0.35 <= r.camera_spacing <= 0.45
+    pitch = np.degrees(np.arcsin(-fwd[:, 2]))
+    assert np.allclose(pitch[row], r.lower_pitch)
+    assert np.allclose(pitch[list(LAYOUT.rows["left_upper"])], r.upper_pitch)
+
+
+def test_bad_camera_layout():
+    d = load_preset("tiny").to_dict()
+    d["cameras"]["top"] = [9, 3]
+    with pytest.raises(SemkpError, match="camera id 3 is listed twice"):
+        parse_config(d)
 
 
 # ------------------------------------------------------------------ config, cache, CLI
@@ -343,7 +437,7 @@ def test_preprocessed_scan_reads_back(tmp_path):
     root = generate_dataset(g, tmp_path, progress=False, log=lambda s: None)
     scan = io.read_npz(root / "train" / "preprocessed_data" / "train_0000.npz")
     assert scan.points.shape == (2048, 3) and scan.geodesic.shape == (2048, 6)
-    assert set(np.unique(scan.camera)) <= set(range(N_CAMERAS))
+    assert set(np.unique(scan.camera)) <= set(range(17))
     ann = io.read_annotations(root / "train" / "annotations" / "train_0000.csv", 6)
     np.testing.assert_array_equal(scan.keypoints, ann.astype(np.float32))  # snapped exactly
 

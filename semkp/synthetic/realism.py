@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from semkp import realism
+from semkp import scan_stats as realism
 from semkp.scan import CATTLE
 from semkp.synthetic.collection import Collection
 from semkp.synthetic.generate import SyntheticScan

@@ -127,7 +127,8 @@ def capture(scene: RayScene, intr: Intrinsics, R_true: np.ndarray, t_true: np.nd
     with its calibrated pose (R_nom, t_nom), as the real merge does, which is where the
     collection's registration error comes from. `max_depth` (m along the optical axis,
     default the sensor's max_range) is the front end's depth threshold: what lies
-    beyond it is dropped, flying pixels included."""
+    beyond it is dropped, flying pixels included (tested on the depth before the noise
+    is added: the noise is a few mm, far below the margins that matter here)."""
     d_cam, length = _camera_rays(intr)
     unit = d_cam / length[:, None]
     live = _near_target(scene, intr, unit, R_true, t_true)
