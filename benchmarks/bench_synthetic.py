@@ -28,7 +28,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from semkp.synthetic import cohort_calibration, generate_dataset, load_preset, synthesize_scan  # noqa: E402
+from semkp.synthetic import draw_collection, generate_dataset, load_preset, synthesize_scan  # noqa: E402
 from semkp.synthetic.realism import scan_stats, summarize  # noqa: E402
 from semkp.viz import render_scan  # noqa: E402
 
@@ -36,12 +36,12 @@ from semkp.viz import render_scan  # noqa: E402
 def time_one_scan(g, n: int) -> tuple[list[float], list[float]]:
     """Wall and CPU seconds per scan. CPU time is this process's own (one thread), so
     it is the better number on a machine shared with other jobs."""
-    cal = cohort_calibration(g.rig, g.seed, "bench")
-    synthesize_scan(g, cal, "bench", 999)  # warm-up: imports, ray tables
+    cal = draw_collection(g, "bench")
+    synthesize_scan(g, cal, 999)  # warm-up: imports, ray tables
     wall, cpu = [], []
     for i in range(n):
         t, c = time.perf_counter(), time.process_time()
-        synthesize_scan(g, cal, "bench", i)
+        synthesize_scan(g, cal, i)
         wall.append(time.perf_counter() - t)
         cpu.append(time.process_time() - c)
     return wall, cpu
@@ -79,92 +79,101 @@ def time_dataset(g, subset: int, full: bool) -> tuple[float, int, int]:
     return t_small + (total - small) * per_scan, small + subset, total
 
 
-def realism(g, n: int, out_dir: Path | None) -> dict:
-    cal = cohort_calibration(g.rig, g.seed, "realism")
-    stats, first = [], None
-    for i in range(n):
-        scan = synthesize_scan(g, cal, "realism", i)
-        first = first or scan
-        stats.append(scan_stats(g, cal, scan))
-    s = summarize(stats)
+def realism(g, n: int, out_dir: Path | None, cohort: str = "test") -> dict:
+    """Statistics of the first n scans of `cohort` of the default data set (the test
+    collection: another rig build than the training one)."""
+    from joblib import Parallel, delayed
+    coll = draw_collection(g, cohort)
+    scans = Parallel(n_jobs=2)(delayed(synthesize_scan)(g, coll, i) for i in range(n))
+    s = summarize([scan_stats(coll, sc) for sc in scans])
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
+        first = scans[0]
         render_scan(out_dir / "realism_0000.png", first.points, first.camera, first.keypoints,
                     title=f"{first.name} (synthetic, default config)")
     return s
 
 
+#: (key, label, unit, the real scan's value, the done-when bound of the cohort mean)
+TABLE = [
+    ("legtop_minus_p1z", "mean leg-top height minus the 1st percentile of z", "cm", "5.4 cm", "3..9 cm"),
+    ("below_legtops", "points more than 10 cm below the mean leg-top height", "%", "0.4 %", "0.2..1 %"),
+    ("below_low_z", "points below z = -0.75 m", "%", "0.1 %", ""),
+    ("ahead_of_neck", "points more than 20 cm ahead of the neck keypoint", "%", "0.0 %", "<= 0.3 %"),
+    ("behind_hip", "points more than 20 cm behind the hip keypoint", "%", "0.1 %", "<= 0.5 %"),
+    ("own_side", "side cameras' points on their camera's side of the midline", "%", "99.5 %", ">= 99 %"),
+    ("lower_z_min", "lowest z seen by the lower side cameras", "m", "-0.69 m", ""),
+    ("lower_z_max", "highest z seen by the lower side cameras", "m", "-0.06 m", ""),
+    ("z_min", "lowest point z", "m", "-1.06 m (strays)", ""),
+    ("top_share", "top camera share", "%", "1.7 %", "1-3 %"),
+    ("upper_share", "upper side camera share, per camera", "%", "4.5..6 %", ""),
+    ("lower_share", "lower side camera share, per camera", "%", "6..8 %", ""),
+    ("cameras", "cameras present", "", "17", ""),
+    ("nn_median", "nearest-neighbour spacing, median", "mm", "6.6 mm", "4-10 mm"),
+    ("nn_p90", "nearest-neighbour spacing, 90th percentile", "mm", "12 mm", ""),
+    ("extent_x", "bounding box x", "m", "0.79 m", ""),
+    ("extent_y", "bounding box y", "m", "1.68 m", ""),
+    ("extent_z", "bounding box z", "m", "1.35 m", ""),
+    ("leg_left_right", "leg tops left-right", "m", "0.48 m", ""),
+    ("leg_fore_hind", "leg tops fore-hind", "m", "0.88 m", ""),
+    ("hip_neck", "hip to neck", "m", "1.29 m", ""),
+    ("legs_below_hip_neck", "leg tops below hip/neck", "m", "0.66..0.81 m", ""),
+]
+
+
 NOTES = [
     "",
-    "## Where the numbers miss the issue's checks, and why",
+    "## How the coverage comes about (the mechanisms, not cuts at keypoints)",
     "",
-    "- Side camera share: the two middle cameras of each lower row see a full flank, so "
-    "their cohort mean is ~8.5-9 % (real rig: up to 1600 of 20000 = 8 %); single scans of "
-    "small animals put up to ~10.5 % on one of them. The tests check the per-camera cohort "
-    "mean (3-9 %) and each scan within 2-12 %.",
-    "- bbox x: RIG.md's rib widths start at 0.55 m; such narrow animals standing straight "
-    "give x extents under 0.6 m (min ~0.56 m). The cohort mean is ~0.7 m. The tests check "
-    "the cohort mean against 0.6-1.0 m and each scan against 0.54-1.0 m.",
-    "- Keypoint snap: the annotation is the point of the cloud nearest to the true "
-    "(surface) keypoint and is kept by the downsampling, so the snap is at most the "
-    "distance from the true keypoint to the seen surface. An animal with a keypoint "
-    "farther than 2 cm from its cloud (mostly short, yawed animals whose leg tops fall "
-    "under the lower cameras' view, or raised necks seen only at grazing angles) is "
-    "redrawn, as an annotator would skip it: about 1 draw in 9, which slightly thins the "
-    "shortest animals out of the data set.",
-    "- The lowest points (-1.09..-1.17 m) are the far-side lower legs seen through the gap "
-    "under the belly; the real scan has strays to -1.06 m.",
-    "- Tuned to the real shares and views: lower rows pitched 5 deg down at ~0.6 m from "
-    "the flank (so the belly line of short animals stays in view), the top camera loses "
-    "60 % of its pixels at random (its real share is only 1.7 %), the race is 0.84 m wide "
-    "(the real scan spans 0.79 m in x).",
+    "- The cloud ends a few cm below the leg tops because the lower rows look level "
+    "(pitch 0) from z -0.33 and 0.6 m off the flank: the bottom of their 58-degree view "
+    "reaches z -0.68 on the flank and about -0.8 on the legs, which stand further in. "
+    "The rig is fixed and animals differ in height (hip 1.14..1.45 m), so where the "
+    "cloud ends relative to the leg tops varies from scan to scan (the per-scan range), "
+    "and each collection's build moves the lower rows by a cm or two more.",
+    "- Each side camera keeps only its own side of the race: its front end drops depth "
+    "beyond the race's centre plane along its calibrated optical axis (a depth threshold "
+    "filter, as set when the rig is built). For the level lower rows that plane is the "
+    "centre plane; for the upper rows (25 degrees down) it leans, stopping short of the "
+    "midline on top of the back and reaching past it low down.",
+    "- The head and the far rump are outside the background crop along the race "
+    "(rig.box_y, the span the rig covers): animals stand with the middle of the trunk at "
+    "y 0.425 +- 8 cm, so the crop falls about 20 cm ahead of the neck and behind the hip.",
+    "- Strays: flying pixels trail up to 0.6 m behind depth edges along the view ray "
+    "(belly and leg silhouettes against the far side), and what survives ROR/SOR stays.",
+    "- Not reproduced: the real scan's few strays down to z -1.06 m. Here the lowest "
+    "points lie near z -0.85 (near-side legs seen by the lower rows); a side camera's "
+    "depth threshold at the centre plane stops it from seeing the far legs under the "
+    "belly. The domain-randomised preset (conf/synthetic/randomized.yaml) draws the "
+    "threshold past the centre per collection, which brings such glimpses (and points "
+    "below z -0.9) into some collections.",
 ]
 
 
 def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str:
-    pc = lambda v: f"{100 * v:.1f} %"
+    from semkp.realism import _cell
+    for i, axis in enumerate("xyz"):
+        s[f"extent_{axis}"] = {k: s["extent"][k][i] for k in ("mean", "min", "max")}
     mm = lambda v: f"{1000 * v:.1f} mm"
-    r3 = lambda t, f: f"{f(t[0])} / {f(t[1])} / {f(t[2])}"
-    m = lambda v: f"{v:.2f} m"
-    ext = lambda i: f"{s['extent_min'][i]:.2f} / {s['extent_mean'][i]:.2f} / {s['extent_max'][i]:.2f} m"
-    rows = [
-        ("cameras present per scan (min)", str(s["cameras_present_min"]), "17", "17"),
-        ("top camera share (min / mean / max)", r3(s["top_share"], pc), "1.7 %", "1-3 %"),
-        ("side camera share (min / mean / max over cameras and scans)", r3(s["side_share"], pc),
-         "4.5..8 %", "3-9 %"),
-        ("side camera share, mean over the cohort per camera (min / max)",
-         f"{pc(s['side_share_camera_mean'][0])} / {pc(s['side_share_camera_mean'][1])}",
-         "1200..1600 and 900..1200 of 20000", "3-9 %"),
-        ("lower / upper side camera share (mean)",
-         f"{pc(s['lower_share_mean'])} / {pc(s['upper_share_mean'])}", "6-8 % / 4.5-6 %", ""),
-        ("side camera points on its own side (min / mean)",
-         f"{pc(s['own_side_min'])} / {pc(s['own_side_mean'])}", "only own side", "own side"),
-        ("bbox x (min / mean / max)", ext(0), "0.79 m", "0.6-1.0 m"),
-        ("bbox y", ext(1), "1.68 m", "1.4-2.3 m"),
-        ("bbox z", ext(2), "1.35 m", "1.1-1.6 m"),
-        ("lowest point z (range over scans)",
-         f"{s['z_min_range'][0]:.2f} .. {s['z_min_range'][1]:.2f} m", "~ -0.7 (strays to -1.06)", ""),
-        ("NN spacing median (min / mean / max)", r3(s["nn_median"], mm), "6.6 mm", "4-10 mm"),
-        ("NN spacing 90th percentile (mean)", mm(s["nn_p90_mean"]), "12 mm", ""),
-        ("keypoint snap distance, true keypoint to the scan (median / max)",
-         f"{mm(s['snap_median'])} / {mm(s['snap_max'])}", "0 (annotated on points)", "< 20 mm"),
-        ("keypoint snaps under 20 mm", pc(s["snap_under_2cm"]), "", ""),
+    rows = [(label, _cell(s, key, unit), real, bound) for key, label, unit, real, bound in TABLE]
+    rows += [
+        ("keypoint snap, true keypoint to the scan (median / max)",
+         f"{mm(s['snap_median'])} / {mm(s['snap_max'])}", "0 (annotated on points)", ""),
         ("registration error between cameras (p50 / p95)",
          f"{mm(s['registration_p50'])} / {mm(s['registration_p95'])}", "p95 ~ 7 mm", "few mm"),
-        ("leg tops left-right (min / mean / max)", r3(s["leg_top_left_right"], m), "0.48 m", ""),
-        ("leg tops fore-hind", r3(s["leg_top_fore_hind"], m), "0.88 m", ""),
-        ("hip to neck", r3(s["hip_neck"], m), "1.29 m", ""),
-        ("leg tops below hip/neck", r3(s["leg_top_below_hip_neck"], m), "0.66..0.81 m", ""),
         ("frame (head -y, right -x, z up) in every scan", str(s["frame_ok_all"]), "", "yes"),
     ]
     lines = [
         "# Realism of the synthetic scans",
         "",
-        f"Measured by `benchmarks/bench_synthetic.py` on a cohort of {s['n_scans']} animals of "
-        "the default generator config (`conf/synthetic/default.yaml`, 20000 points, "
-        "424 x 240 depth images), against the real rig (`../shared/RIG.md`).",
+        f"Measured by `benchmarks/bench_synthetic.py` on {s['n_scans']} scans of the test "
+        "collection of the default generator config (`conf/synthetic/default.yaml`, "
+        f"version {g.version}, 20000 points, 424 x 240 depth images), against the real "
+        "annotated scan of the rig (docs/RIG.md). Synthetic values: cohort mean (per-scan "
+        "min..max). The same table for any folder: `python -m semkp.realism input=DIR "
+        "reference=DIR`.",
         "",
-        "| quantity | synthetic | real rig (RIG.md) | issue 3 check |",
+        "| quantity | synthetic | real scan | bound on the mean |",
         "|---|---|---|---|",
     ] + [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows] + [
         "",
@@ -183,8 +192,8 @@ def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str
     lines += NOTES
     lines += ["", "![a synthetic scan](realism_0000.png)", "",
               "Views: side (from -x, the animal's right), top, front (from -y); colours are "
-              "camera ids (0-7 right side, 8-15 left side, 16 top); crosses are the keypoints.",
-              ""]
+              "camera ids (the real rig's: right side 0-4 and 10-12, left side 5-8 and "
+              "13-16, top 9); crosses are the keypoints.", ""]
     return "\n".join(lines)
 
 
@@ -214,7 +223,7 @@ def main(argv=None) -> int:
               f"{sec / 60:.1f} min ({tag}) | <= 15 min |")
     if s is not None:
         for k, v in s.items():
-            print(f"| realism: {k} | {np.round(v, 4).tolist() if not isinstance(v, (bool, int)) else v} | |")
+            print(f"| realism: {k} | {v} | |")
         if out_dir is not None:
             (out_dir / "REALISM.md").write_text(realism_markdown(s, g, one, ds))
             print(f"wrote {out_dir / 'REALISM.md'}")
