@@ -6,8 +6,9 @@ VENV   ?= .venv
 TORCH  ?= torch==2.13.0
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+UI_STAMP := $(VENV)/.installed-ui
 
-.PHONY: install train test test-all test-slow bench clean
+.PHONY: install train test test-all test-slow test-ui bench clean
 
 install: $(STAMP)
 
@@ -22,10 +23,19 @@ train: $(STAMP)
 	$(PY) -m semkp.train $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow" $(ARGS)
+	$(PY) -m pytest -q -m "not slow and not ui" $(ARGS)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow $(ARGS)
+
+# The browser test of semkp.annotate: playwright (the `ui` extra) drives Debian's
+# /usr/bin/chromium (apt-get install chromium; .ci/run does it), no browser download.
+$(UI_STAMP): $(STAMP)
+	$(PY) -m pip install -e '.[test,ui]'
+	touch $(UI_STAMP)
+
+test-ui: $(UI_STAMP)
+	$(PY) -m pytest -q -m ui $(ARGS)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q $(ARGS)
