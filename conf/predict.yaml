@@ -11,11 +11,15 @@ out: null               # null: INPUT_FOLDER/predictions
 device: cpu             # cpu | cuda | cuda:N | auto
 method: refined         # refined (heat-weighted mean around the peak; measured better) | argmax (the paper)
 radius: 0.03            # m, neighbourhood of `refined`
-low_confidence: 0.6     # flag keypoints whose peak heat is below (paper: 0.79 seen, 0.45 poorly seen)
+low_confidence: null    # flag keypoints whose peak heat is below; null: the checkpoint's calibrated
+                        # threshold (semkp.robustness calibrate), else 0.6 (paper: 0.79 seen, 0.45 poorly seen)
 seed: 0                 # subsampling of scans larger than the model's n_points (as preprocess)
 min_points: null        # refuse smaller scans; null: PointNet++'s first sampling level, else n_points/10
 png: true               # also write the three-view render
 full_cloud: true        # a subsampled scan's heat spread back to every input point (nearest seen point)
+tta: 1                  # views per scan: 1 the single pass; K > 1 averages the heat of K views (semkp.tta)
+tta_fraction: 0.9       # share of the points each extra view keeps
+tta_mirror: true        # every second extra view mirrored in x (channels relabelled by the flip permutation)
 progress: true
 
 hydra:

@@ -14,6 +14,10 @@ Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
              (predicted - target heat)^2 (the training loss, per scan)
   uncertainty: Spearman rank correlation between confidence (peak predicted heat) and
              error over all (scan, keypoint) pairs; negative = confidence is informative.
+             AUROC of 1 - confidence for "error > 10 cm" (semkp.uncertainty.auroc), and
+             the low-confidence flag (confidence < threshold: the checkpoint's calibrated
+             threshold unless low_confidence= is given, else 0.6): the share of keypoints
+             flagged, and of the keypoints with error > 10 cm, the share flagged.
 Both keypoint extractions (argmax, refined) are measured on every run; `method` picks
 the one the main table, the per-scan ranking and the pictures use.
 
@@ -37,7 +41,9 @@ import torch
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints
-from semkp.predict import Predictor, input_rows, load_model
+from semkp.predict import (Predictor, input_rows, load_model, low_confidence_of,
+                           parse_low_confidence)
+from semkp.uncertainty import BAD_ERROR_CM, auroc
 
 DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
 
@@ -76,10 +82,12 @@ def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 
 def summarize(errors_cm: np.ndarray, conf: np.ndarray, heat_mse: np.ndarray,
-              names: Sequence[str], pck_cm: Sequence[float] = DEFAULT_PCK_CM) -> dict:
+              names: Sequence[str], pck_cm: Sequence[float] = DEFAULT_PCK_CM,
+              threshold: float | None = None) -> dict:
     """errors_cm, conf (S, m); heat_mse (S,) -> the numbers of the module docstring:
     {overall: {rmse_cm, pck<r>, heat_mse, mean_confidence}, per_keypoint: {name: {...}},
-    uncertainty: {spearman_rho, p_value, pairs, per_keypoint: {name: rho}}}."""
+    uncertainty: {spearman_rho, p_value, pairs, per_keypoint: {name: rho}, auroc_bad,
+    and with a threshold: low_confidence_threshold, flagged_share, bad_flagged_share}}."""
     e = np.asarray(errors_cm, dtype=np.float64)
     c = np.asarray(conf, dtype=np.float64)
     pck = lambda a, r: float((a <= r).mean()) if a.size else math.nan
@@ -96,7 +104,13 @@ def summarize(errors_cm: np.ndarray, conf: np.ndarray, heat_mse: np.ndarray,
         per_kp[name] = d
     rho, p = spearman(c, e)
     unc = {"spearman_rho": rho, "p_value": p, "pairs": int(e.size),
-           "per_keypoint": {n: spearman(c[:, j], e[:, j])[0] for j, n in enumerate(names)}}
+           "per_keypoint": {n: spearman(c[:, j], e[:, j])[0] for j, n in enumerate(names)},
+           "auroc_bad": auroc(1.0 - c, e > BAD_ERROR_CM) if e.size else math.nan}
+    if threshold is not None:
+        bad = e > BAD_ERROR_CM
+        unc.update(low_confidence_threshold=float(threshold),
+                   flagged_share=float((c < threshold).mean()) if c.size else math.nan,
+                   bad_flagged_share=float((c[bad] < threshold).mean()) if bad.any() else math.nan)
     return {"overall": overall, "per_keypoint": per_kp, "uncertainty": unc}
 
 
@@ -122,7 +136,15 @@ def markdown(summary: dict, extraction: dict, method: str, pck_cm: Sequence[floa
             f"Spearman rank correlation between confidence and error over {u['pairs']} "
             f"keypoints: rho = {f(u['spearman_rho'], 3)} (p = {f(u['p_value'], 4)}); negative "
             "means a lower peak heat goes with a larger error. Per keypoint: "
-            + ", ".join(f"{n} {f(r, 2)}" for n, r in u["per_keypoint"].items()) + ".", ""]
+            + ", ".join(f"{n} {f(r, 2)}" for n, r in u["per_keypoint"].items()) + ".", "",
+            f"AUROC of 1 - confidence for \"error > {BAD_ERROR_CM:g} cm\": "
+            f"{f(u.get('auroc_bad', math.nan), 3)} (0.5: no better than chance)."]
+    if "low_confidence_threshold" in u:
+        out += ["", f"Low-confidence flag (confidence < {u['low_confidence_threshold']:.3f}, "
+                f"{u.get('low_confidence_source', 'given')}): {f(u['flagged_share'], 3)} of the "
+                f"keypoints flagged; of those with error > {BAD_ERROR_CM:g} cm, "
+                f"{f(u['bad_flagged_share'], 3)} flagged."]
+    out.append("")
     return "\n".join(out)
 
 
@@ -168,15 +190,18 @@ def default_out_dir(ckpt: Path) -> Path:
 def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, method: str = "refined",
                      radius: float = DEFAULT_RADIUS, pck_cm: Sequence[float] = DEFAULT_PCK_CM,
                      n_render: int = 2, seed: int = 0, progress: bool = True,
-                     title: str = "evaluation", log=print) -> dict:
+                     title: str = "evaluation", log=print,
+                     low_confidence: float | None = None) -> dict:
     """Evaluate every scan of `dataset` (a semkp.data.ScanDataset without augmentation)
-    and write the outputs of the module docstring; returns metrics.json's dict."""
+    and write the outputs of the module docstring; returns metrics.json's dict.
+    low_confidence None: the checkpoint's calibrated threshold, else 0.6."""
     from tqdm import tqdm
     from semkp import viz
     if method not in METHODS:
         raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
     names = list(predictor.schema.names)
     dev = predictor.device
+    threshold, source = low_confidence_of(predictor.meta, low_confidence)
     rows, failed = [], []
     for i in tqdm(range(len(dataset)), desc="evaluate", unit="scan", file=sys.stderr,
                   disable=not progress):
@@ -201,7 +226,8 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, method: str =
     conf = np.stack([r["confidence"] for r in rows])
     mse = np.array([r["heat_mse"] for r in rows])
     errs = {m_: np.stack([r["errors"][m_] for r in rows]) for m_ in METHODS}
-    summary = summarize(errs[method], conf, mse, names, pck_cm)
+    summary = summarize(errs[method], conf, mse, names, pck_cm, threshold)
+    summary["uncertainty"]["low_confidence_source"] = source
     extraction = {m_: summarize(errs[m_], conf, mse, names, pck_cm)["overall"] for m_ in METHODS}
     per_scan_rmse = np.sqrt(np.mean(errs[method] ** 2, axis=1))
     order = np.argsort(per_scan_rmse, kind="stable")
@@ -268,6 +294,7 @@ def evaluate(cfg) -> dict:
     if not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"))
+    low = parse_low_confidence(cfg.get("low_confidence"))
     if cfg.get("input") not in (None, ""):
         dataset, what = _scans_from_folder(cfg.input, predictor), str(cfg.input)
     else:
@@ -280,7 +307,8 @@ def evaluate(cfg) -> dict:
                             n_render=int(cfg.n_render), seed=int(cfg.seed),
                             progress=bool(cfg.progress),
                             title=f"{Path(str(cfg.ckpt)).name} on {what}",
-                            log=lambda s: print(s, file=sys.stderr)) | {"out": str(out)}
+                            log=lambda s: print(s, file=sys.stderr),
+                            low_confidence=low) | {"out": str(out)}
 
 
 def main(cfg) -> int:

@@ -9,7 +9,8 @@ original layout (ROOT/clouds, ROOT/preprocessed_data) is read from those subfold
 Per scan NAME, written to `out` (default: INPUT_FOLDER/predictions):
     NAME.csv   the keypoints, m rows "x,y,z" in schema order (the annotation format)
     NAME.json  per keypoint: name, position, confidence (peak predicted heat, [0, 1]),
-               low_confidence (confidence < low_confidence threshold), peak point index
+               low_confidence (confidence < low_confidence threshold), peak point index;
+               with tta=K > 1 also spread_cm (how far the K views' answers scatter)
     NAME.ply   every point of the input scan, coloured by predicted heat (each point in
                its hottest keypoint's colour, blended from grey by that heat; a point
                the model did not see, in a subsampled scan, takes the heat of its
@@ -24,6 +25,12 @@ A scan with more points than the model was trained on (meta n_points) is subsamp
 as preprocess does (seeded by seed and the scan name); a smaller one is used as is,
 unless it is far smaller than the model's input (`min_points`, by default PointNet++'s
 first sampling level, or a tenth of n_points for other backbones): then it is refused.
+The low-confidence threshold is the checkpoint's calibrated one (meta `low_confidence`,
+written by `python -m semkp.robustness calibrate` or by training with a `robustness`
+config) unless `low_confidence=` is given; a checkpoint without one uses 0.6.
+`tta=K` (default 1, the single pass) predicts from K views of the scan and their averaged
+heat (semkp.tta); K = 1 is exactly the single pass.
+
 Bad input (missing or foreign checkpoint, NaN coordinates, too few points, a PLY
 without coordinates) is one line "FAILED FILE: problem" (or "error: ..." when nothing
 can run); the other scans of a folder are still processed; exit status 1 if any failed.
@@ -51,7 +58,8 @@ from semkp.scan import KeypointSchema
 
 #: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).
 DEFAULT_N_POINTS = 20000
-#: Between the paper's peak heat of a well seen (0.79) and a poorly seen (0.45) keypoint.
+#: Between the paper's peak heat of a well seen (0.79) and a poorly seen (0.45) keypoint:
+#: the threshold of a checkpoint that carries no calibrated one (meta `low_confidence`).
 DEFAULT_LOW_CONFIDENCE = 0.6
 SCAN_SUFFIXES = (".ply", ".npz")
 #: Fewest points any backbone can take (PointNet++ interpolates from 3 neighbours).
@@ -88,6 +96,20 @@ def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
         raise SemkpError("not a semkp checkpoint: hyper_parameters has no meta with the "
                          "backbone and keypoint schema (save it with semkp.train)", path)
     return ckpt
+
+
+def low_confidence_of(meta: dict | None, override: float | None = None) -> tuple[float, str]:
+    """(threshold, where it came from): `override` when given ("override"), else the
+    checkpoint meta's calibrated `low_confidence` ("checkpoint"), else 0.6 ("default")."""
+    if override is not None:
+        value = float(override)
+        if not 0.0 <= value <= 1.0:
+            raise SemkpError(f"low_confidence={override}: expected a peak heat in [0, 1]")
+        return value, "override"
+    stored = (meta or {}).get("low_confidence")
+    if isinstance(stored, (int, float)) and not isinstance(stored, bool) and 0.0 <= stored <= 1.0:
+        return float(stored), "checkpoint"
+    return DEFAULT_LOW_CONFIDENCE, "default"
 
 
 def _first_sampling_level(net) -> int | None:
@@ -259,10 +281,12 @@ class ScanPrediction:
     n_input: int
     n_used: int = 0             # points the model saw (= len(points) unless spread back)
     seconds: float = 0.0
+    spread: np.ndarray | None = None   # (m,) metres, the tta views' spread (tta > 1)
+    tta: int = 1
 
 
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
-                    threshold: float, ckpt: Path | None) -> dict:
+                    threshold: float, ckpt: Path | None, threshold_source: str = "given") -> dict:
     kps = []
     for j, name in enumerate(schema.names):
         c = float(p.confidence[j])
@@ -270,11 +294,14 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
                     "position": [float(v) for v in p.keypoints[j]],
                     "confidence": round(c, 6), "low_confidence": bool(c < threshold),
                     "peak_point": int(p.peak[j])})
+        if p.tta > 1 and p.spread is not None:
+            kps[-1]["spread_cm"] = round(float(p.spread[j]) * 100.0, 4)
     return {"scan": p.name, "source": str(p.source), "checkpoint": str(ckpt) if ckpt else None,
             "n_points_input": int(p.n_input), "n_points_used": int(p.n_used or p.points.shape[0]),
             "n_points_written": int(p.points.shape[0]),
             "method": method, "radius_m": float(radius) if method == "refined" else None,
             "low_confidence_threshold": float(threshold),
+            "low_confidence_source": threshold_source, "tta": int(p.tta),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
             "keypoints": kps}
 
@@ -324,21 +351,25 @@ def spread_heat(points: np.ndarray, rows: np.ndarray, heat: np.ndarray) -> np.nd
 
 def predict_scan(predictor: Predictor, path: Path, method: str = "refined",
                  radius: float = DEFAULT_RADIUS, seed: int = 0,
-                 full_cloud: bool = True) -> ScanPrediction:
+                 full_cloud: bool = True, tta: int = 1, tta_fraction: float = 0.9,
+                 tta_mirror: bool = True) -> ScanPrediction:
     """Read one scan, pick its input rows and predict (SemkpError on bad input). With
     `full_cloud` a subsampled scan's heat is spread back to all its points (spread_heat);
-    the keypoints and confidences are the model's on the points it saw either way."""
+    the keypoints and confidences are the model's on the points it saw either way.
+    tta > 1: the averaged heat of tta views (semkp.tta.predict_views)."""
+    from semkp.tta import predict_views
     points, _ = read_points(path)
     rows = input_rows(len(points), path.stem, predictor.n_points, predictor.min_points, seed, path)
     t0 = time.perf_counter()
     pts = points[rows]
-    r = predictor.predict(pts, method, radius)
+    r = predict_views(predictor, pts, tta, tta_fraction, tta_mirror, seed, path.stem, method, radius)
     heat, peak = r["heat"], r["peak"]
     if full_cloud and len(rows) < len(points):
         heat, peak, pts = spread_heat(points, rows, heat), rows[peak], points
     return ScanPrediction(name=path.stem, source=path, points=pts, heat=heat,
                           keypoints=r["keypoints"], confidence=r["confidence"], peak=peak,
-                          n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0)
+                          n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0,
+                          spread=r["spread"], tta=r["k"])
 
 
 @dataclass
@@ -363,10 +394,12 @@ def default_out_dir(inp: Path) -> Path:
 
 def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = None,
                  device: str = "cpu", method: str = "refined", radius: float = DEFAULT_RADIUS,
-                 low_confidence: float = DEFAULT_LOW_CONFIDENCE, seed: int = 0,
+                 low_confidence: float | None = None, seed: int = 0,
                  min_points: int | None = None, png: bool = True, progress: bool = True,
-                 full_cloud: bool = True, log=print) -> PredictSummary:
+                 full_cloud: bool = True, tta: int = 1, tta_fraction: float = 0.9,
+                 tta_mirror: bool = True, log=print) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
+    low_confidence None: the checkpoint's calibrated threshold, else 0.6.
     Raises SemkpError when nothing can run (checkpoint, input path, options)."""
     from tqdm import tqdm
     t0 = time.perf_counter()
@@ -374,17 +407,23 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
         raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
     if method == "refined" and not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
+    if int(tta) < 1:
+        raise SemkpError(f"tta={tta}: expected a number of views >= 1 (1: the single pass)")
+    if int(tta) > 1 and not 0 < float(tta_fraction) <= 1:
+        raise SemkpError(f"tta_fraction={tta_fraction}: expected a share in (0, 1]")
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points)
+    threshold, source = low_confidence_of(predictor.meta, low_confidence)
     out_dir = Path(out).expanduser() if out not in (None, "") else default_out_dir(Path(inp))
     summary = PredictSummary()
     bar = tqdm(files, desc="predict", unit="scan", file=sys.stderr,
                disable=not progress or len(files) == 1)
     for f in bar:
         try:
-            p = predict_scan(predictor, f, method, radius, seed, full_cloud)
-            info = prediction_json(p, predictor.schema, method, radius, low_confidence,
-                                   predictor.path)
+            p = predict_scan(predictor, f, method, radius, seed, full_cloud, int(tta),
+                             float(tta_fraction), bool(tta_mirror))
+            info = prediction_json(p, predictor.schema, method, radius, threshold,
+                                   predictor.path, source)
             write_prediction(out_dir, p, predictor.schema, info, png)
         except SemkpError as e:
             summary.failed.append((str(e.path or f), str(e)))
@@ -403,6 +442,16 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     return summary
 
 
+def parse_low_confidence(value) -> float | None:
+    """A config value that may be null (None), else a number (SemkpError otherwise)."""
+    if value in (None, "", "null"):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise SemkpError(f"low_confidence={value!r}: expected a number in [0, 1] or null") from None
+
+
 def main(cfg) -> int:
     """Hydra entry point body; returns the exit status."""
     err = lambda s: print(s, file=sys.stderr)
@@ -413,10 +462,14 @@ def main(cfg) -> int:
                 raise SemkpError(f"predict needs {what}")
         summary = predict_path(cfg.ckpt, cfg.input, cfg.get("out"), device=cfg.device,
                                method=cfg.method, radius=float(cfg.radius),
-                               low_confidence=float(cfg.low_confidence), seed=int(cfg.seed),
+                               low_confidence=parse_low_confidence(cfg.get("low_confidence")),
+                               seed=int(cfg.seed),
                                min_points=cfg.get("min_points"), png=bool(cfg.png),
                                progress=bool(cfg.progress),
-                               full_cloud=bool(cfg.get("full_cloud", True)), log=err)
+                               full_cloud=bool(cfg.get("full_cloud", True)),
+                               tta=int(cfg.get("tta", 1)),
+                               tta_fraction=float(cfg.get("tta_fraction", 0.9)),
+                               tta_mirror=bool(cfg.get("tta_mirror", True)), log=err)
     except SemkpError as e:
         err(f"error: {e}")
         return 1

@@ -10,6 +10,10 @@ by semkp.train at the end of every run). Writes DIR/report/ and experiments/NAME
   - Table II (`sampling_study`): test MSE of the heat targets x 10^-3, "with / without"
     augmentation per training-set size;
   - ablation (`aug` swept): final train / validation / test loss and RMSE per aug;
+  - robustness (`experiment=robustness`, each job's RUN/robustness/robustness.json from
+    semkp.robustness): per backbone, fault and severity the affected keypoints' RMSE
+    against their clean RMSE, the share flagged and the AUROC, per aug, beside the
+    paper's claim on the heat;
   - every job, with its overrides and status (a failed one with its error line);
 - `loss_curves.png`: train (dashed) and validation (solid) loss per epoch, log scale, one
   line per setting (augmentation), one panel per backbone; the test loss of the final
@@ -57,6 +61,9 @@ SPLIT_ORDER = ["full", "n200", "n100", "n50"]
 CELL_ORDER = ["none_50", "all_50", "all_150"]
 CELL_KEY = "experiment/table_rmse_cell"
 CURVES = ("train/loss", "val/loss", "val/kp_rmse", "test_curve/loss")
+#: The paper's example (Sec. IV): with camera dropout in training, the peak heat of a
+#: keypoint whose cameras are missing falls from 0.79 to 0.45.
+PAPER_HEAT_DROP = (0.79, 0.45)
 
 
 @dataclass
@@ -405,6 +412,88 @@ def table_ablation(jobs: list[Job]) -> str:
     return "\n\n".join(out)
 
 
+def _robustness_rows(job: Job) -> dict[tuple[str, str], dict]:
+    """(fault, severity) -> row of the job's RUN/robustness/robustness.json ({} if none);
+    each row also carries the checkpoint's low-confidence threshold."""
+    try:
+        data = json.loads((job.dir / "robustness" / "robustness.json").read_text())
+        ck = data["checkpoints"][0]
+        return {(r["fault"], r["severity"]): {**r, "threshold": ck.get("threshold")} for r in ck["rows"]}
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return {}
+
+
+def table_robustness(jobs: list[Job]) -> str:
+    """Per backbone: each fault's affected RMSE (x its clean RMSE), flagged share and
+    AUROC per aug (mean over a cell's seeds), then the paper's heat claim."""
+    backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
+    augs = _order({j.get("aug") for j in jobs}, AUG_ORDER)
+    rows_of = {j.label: _robustness_rows(j) for j in jobs if j.status == "ok"}
+    mean = lambda vs: float(np.mean(vs)) if vs else None
+    fmt = lambda v, d=2: "" if v is None else f"{v:.{d}f}"
+    out = ["### Robustness to faults of the rig\n\n"
+           "Each job's best checkpoint on the test cohort under the faults of `semkp.faults` "
+           "(RUN/robustness/robustness.md has every column). Cell: RMSE of the affected keypoints "
+           "in cm (x the same keypoints clean) · share of them flagged low-confidence (the "
+           "checkpoint's threshold, calibrated on the validation scans under faults) · AUROC of "
+           "1 - peak heat for \"error > 10 cm\" over all keypoints. Mean over seeds."]
+    for b in backbones:
+        cells = {a: [rows_of[j.label] for j in _select(jobs, backbone=b, aug=a)
+                     if rows_of.get(j.label)] for a in augs}
+        keys = list(dict.fromkeys(k for a in augs for rs in cells[a] for k in rs))
+        if not keys:
+            out.append(f"**{BACKBONE_NAMES.get(b, b)}**: no robustness results (RUN/robustness/"
+                       "robustness.json) in its jobs.")
+            continue
+        lines = [f"**{BACKBONE_NAMES.get(b, b)}**\n", "| fault | severity | " + " | ".join(augs) + " |",
+                 "|---" * (len(augs) + 2) + "|"]
+        for key in keys:
+            vals = []
+            for a in augs:
+                rs = [r[key] for r in cells[a] if key in r]
+                if not rs:
+                    vals.append("MISSING" if not _select(jobs, backbone=b, aug=a) or not cells[a] else "")
+                    continue
+                aff = [r for r in rs if r.get("affected")]
+                if aff:
+                    e = mean([r["rmse_affected_cm"] for r in aff if r.get("rmse_affected_cm") is not None])
+                    c = mean([r["rmse_affected_clean_cm"] for r in aff if r.get("rmse_affected_clean_cm")])
+                    flag = mean([r["flagged_affected"] for r in aff if r.get("flagged_affected") is not None])
+                    text = f"{fmt(e)} (x{fmt(e / c if e is not None and c else None)}) · {fmt(flag)}"
+                else:  # clean, or no keypoint affected: all keypoints
+                    text = fmt(mean([r["rmse_all_cm"] for r in rs if r.get("rmse_all_cm") is not None])) \
+                        + " (all) · -"
+                au = mean([r["auroc"] for r in rs if r.get("auroc") is not None])
+                vals.append(f"{text} · {fmt(au) or 'n/a'}")
+            lines.append(f"| {key[0]} | {key[1]} | " + " | ".join(vals) + " |")
+        out.append("\n".join(lines))
+        # the paper's claim: the heat of an occluded keypoint falls (with dropout in training)
+        claim = [f"*Paper's claim* (real cattle): with camera dropout in training the peak heat of a "
+                 f"keypoint whose cameras are missing falls from {PAPER_HEAT_DROP[0]} to "
+                 f"{PAPER_HEAT_DROP[1]}. Here ({BACKBONE_NAMES.get(b, b)}, drop_keypoint, the "
+                 "occluded keypoint's cameras dropped): mean peak heat clean -> occluded, share "
+                 "flagged (below the calibrated threshold), occluded RMSE x clean (goal: <= 1.5 x "
+                 "and >= 90 % flagged):\n",
+                 "| aug | severity | heat clean -> occluded | threshold | flagged | RMSE x clean | goal |",
+                 "|---|---|---|---|---|---|---|"]
+        for a in augs:
+            for key in [k for k in keys if k[0] == "drop_keypoint"]:
+                rs = [r[key] for r in cells[a] if key in r and r[key].get("affected")]
+                if not rs:
+                    continue
+                hc, h = mean([r["heat_affected_clean"] for r in rs]), mean([r["heat_affected"] for r in rs])
+                flag = mean([r["flagged_affected"] for r in rs])
+                ratio = mean([r["rmse_affected_cm"] / r["rmse_affected_clean_cm"] for r in rs
+                              if r.get("rmse_affected_clean_cm")])
+                ok = ratio is not None and flag is not None and ratio <= 1.5 and flag >= 0.9
+                thr = mean([r["threshold"] for r in rs if r.get("threshold") is not None])
+                claim.append(f"| {a} | {key[1]} | {fmt(hc)} -> {fmt(h)} | {fmt(thr)} | {fmt(flag)} | "
+                             f"{fmt(ratio)} | {'met' if ok else 'not met'} |")
+        if len(claim) > 3:
+            out.append("\n".join(claim))
+    return "\n\n".join(out)
+
+
 def _shared_overrides(jobs: list[Job]) -> set[str]:
     """Overrides every job has (the command line's); the rest are the sweep's own."""
     common = set.intersection(*(set(j.overrides) for j in jobs)) if jobs else set()
@@ -554,6 +643,8 @@ def _focus(jobs: list[Job]) -> dict[str, list[Job]]:
         out["sampling_study"] = of_task("sampling_study")
     if "ablation_aug" in tasks or (not out and len(augs) > 1):
         out["ablation_aug"] = of_task("ablation_aug")
+    if "robustness" in tasks or any((j.dir / "robustness" / "robustness.json").is_file() for j in jobs):
+        out["robustness"] = of_task("robustness")
     return out
 
 
@@ -583,6 +674,8 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
         parts.append(table_sampling(focus["sampling_study"]))
     if "ablation_aug" in focus:
         parts.append(table_ablation(focus["ablation_aug"]))
+    if "robustness" in focus:
+        parts.append(table_robustness(focus["robustness"]))
     parts.append(table_jobs(jobs))
     return "\n\n".join(parts) + "\n"
 

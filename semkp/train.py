@@ -131,6 +131,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 best = None  # fast_dev_run saves no checkpoint: test the weights in memory
             trainer.test(model, datamodule=datamodule, ckpt_path=best)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+        if cfg.get("robustness"):  # experiment=robustness: calibrate the flag, run the faults
+            from semkp.robustness import after_training
+            metrics.update(after_training(cfg, trainer, datamodule))
         status = "success"
     finally:  # close the event files also when the run fails (a multirun goes on)
         for lg in loggers:

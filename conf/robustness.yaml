@@ -1,0 +1,46 @@
+# python -m semkp.robustness ckpt=A [ckpt=B ...] [faults=all|drop_keypoint,kick] [input=DIR] [out=DIR] [tta=K]
+# python -m semkp.robustness calibrate ckpt=A [data=... | input=DIR]
+#   evaluate (default): every fault of conf/fault/ on the test cohort, tables and plots
+#   calibrate: the low-confidence threshold from the validation scans under the faults,
+#              stored in the checkpoint's meta (predict and evaluate then use it)
+# The models' keypoint schema and target come from the checkpoints; keypoints, target,
+# split and aug below only resolve conf/data/*'s interpolations (nothing is augmented).
+defaults:
+  - keypoints: cattle
+  - target: reference
+  - data: synthetic
+  - split: full
+  - aug: none
+  - fault: default          # the faults and their severities (semkp.faults)
+  - cameras: rig17          # which camera ids form each row (the row fault)
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+mode: evaluate          # evaluate | calibrate (a leading `calibrate` argument sets it)
+ckpt: null              # a checkpoint of semkp.train, or several (ckpt=A ckpt=B)
+labels: null            # their names in tables and plots; null: RUN/STEM
+input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.npz); null: data's subset
+subset: null            # null: test (evaluate), val (calibrate)
+faults: all             # all, or some of drop_random, drop_keypoint, kick, row, recalibrated, strays, cut
+out: null               # null: RUN/robustness for one checkpoint, logs/robustness/DATE_TIME for several
+limit: null             # at most this many scans (null: all)
+device: cpu             # cpu | cuda | cuda:N | auto
+min_points: null        # as predict
+method: refined         # keypoint extraction (as predict)
+radius: 0.03            # m, neighbourhood of `refined`
+pck_cm: [2, 5, 10]
+seed: 0                 # the faults' draws, and the subsampling of larger scans (as predict)
+low_confidence: null    # flag threshold (peak heat); null: each checkpoint's calibrated one, else 0.6
+tta: 1                  # K > 1: also the K-view answer (semkp.tta): its RMSE, AUROC of its heat and spread
+tta_fraction: 0.9
+tta_mirror: true
+calibration:
+  error_cm: 10          # a keypoint is bad beyond this error
+  recall: 0.9           # share of the bad keypoints the calibrated threshold flags
+progress: true
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
