@@ -47,6 +47,7 @@ class SyntheticScan:
     true_keypoints: np.ndarray
     dense_snap: np.ndarray
     params: AnimalParams
+    attempt: int = 0        # which draw of the animal (see synthesize_scan) this is
 
 
 def scan_name(cohort: str, index: int) -> str:
@@ -120,6 +121,7 @@ def synthesize_scan(g: GeneratorConfig, coll: Collection, index: int) -> Synthet
     for attempt in range(MAX_ATTEMPTS):
         p, rng = draw_animal(g, coll, index, attempt)
         scan = render_animal(g, coll, p, rng, scan_name(coll.cohort, index), index)
+        scan.attempt = attempt
         if best is None or scan.dense_snap.max() < best.dense_snap.max():
             best = scan
         if scan.dense_snap.max() <= g.filter.max_keypoint_gap:
