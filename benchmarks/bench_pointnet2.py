@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 def toy_animal(n: int, seed: int = 0) -> np.ndarray:
     """(n, 3) float32 metres on the surface of a cow-sized blob (body 1.5 m, legs 0.7 m).
 
-    y runs along the animal (head at -y), z up, as in RIG.md; area-weighted sampling of
+    y runs along the animal (head at -y), z up, as in docs/RIG.md; area-weighted sampling of
     an ellipsoid body, a neck and head (ellipsoids) and four open cylinders as legs.
     """
     rng = np.random.default_rng(seed)

@@ -7,7 +7,7 @@
 2. The default data set (410 scans with geodesics) with 2 jobs. Target <= 15 min. By
    default estimated from a subset of `--subset` scans per the default config
    (generation + preprocess, scaled to 410); `--full` generates all of it.
-3. Realism statistics on a `--realism`-animal cohort against RIG.md, written to
+3. Realism statistics on a `--realism`-animal cohort against docs/RIG.md, written to
    experiments/synthetic/REALISM.md with one PNG render (unless --no-write).
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Files in the original implementation's layout (RIG.md), read and written as-is:
+"""Files in the original implementation's layout (docs/RIG.md), read and written as-is:
 
     ROOT/clouds/NAME.ply              vertex x, y, z (float), label (uint, camera id),
                                       optionally nx, ny, nz, curvature

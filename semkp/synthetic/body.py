@@ -3,7 +3,7 @@
 Built in the *animal frame* (metres): x lateral (right side at -x), y along the body
 (head toward -y), z height above the floor; y = 0 at the fore-leg axis, x = 0 on the
 midline. `place_in_rig` then applies the posture's yaw and offsets to reach the rig
-frame of RIG.md. Parts (each a closed lofted tube, see loft.py): trunk (superellipse
+frame of docs/RIG.md. Parts (each a closed lofted tube, see loft.py): trunk (superellipse
 sections between a top line with withers, optional hump, loin, hips and rump, and a
 belly line with brisket, belly sag and flank), four legs (upper and lower segments
 hinged at the shoulder / hip), neck, head and tail.
@@ -305,7 +305,7 @@ def rig_transform(p: AnimalParams, race_center_x: float, floor_z: float,
 
 def fit_in_race(p: AnimalParams, race_half_width: float) -> AnimalParams:
     """Shrink yaw and lateral offset together until the trunk clears the walls by
-    `race_half_width` (the race limits the yaw, RIG.md). Symmetric in x."""
+    `race_half_width` (the race limits the yaw, docs/RIG.md). Symmetric in x."""
     k = _landmarks(p)
     fp = trunk_footprint(p)
     y = fp[:, 1] - 0.3 * k["L"]

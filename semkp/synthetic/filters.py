@@ -1,4 +1,4 @@
-"""Outlier filters of a merged cloud, as the real pipeline applies them (RIG.md):
+"""Outlier filters of a merged cloud, as the real pipeline applies them (docs/RIG.md):
 radius outlier removal (ROR), then statistical outlier removal (SOR), on a scipy
 KD-tree; and the random subsets before and after."""
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Legs are ordered like the keypoints that sit on them:
 `LEGS = (right_rear, right_front, left_front, left_rear)`; mirroring the animal in x
-swaps them by `LEG_MIRROR = (3, 2, 1, 0)`. The right side is -x (RIG.md).
+swaps them by `LEG_MIRROR = (3, 2, 1, 0)`. The right side is -x (docs/RIG.md).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ SIZE_PARAMS = ("hip_height", "body_length", "chest_depth", "rib_width", "hip_wid
 class AnimalParams:
     """One animal. Lengths in metres, angles in degrees.
 
-    Shape: the body dimensions of RIG.md (`withers_height` already includes the hump).
+    Shape: the body dimensions of docs/RIG.md (`withers_height` already includes the hump).
     Posture: `leg_swing` (4,) fore(+, toward -y)/aft, `leg_spread` (4,) outward foot
     displacement, neck pitch (+ raises the head) and yaw (+ turns the head to +x),
     whole-body `yaw` (about z, + turns the head toward +x), `lateral_offset` (+x) and

@@ -1,7 +1,7 @@
 """The D435 depth sensor: one vectorised embree ray cast per camera, then the
 artefacts of a real stereo depth camera, then back-projection into the rig frame.
 
-Artefacts (RIG.md): depth noise sigma_z = z^2 s / (f b); flying pixels trailing from
+Artefacts (docs/RIG.md): depth noise sigma_z = z^2 s / (f b); flying pixels trailing from
 depth edges along the view ray; holes at grazing incidence and in random patches;
 no depth nearer than the minimum range; sometimes a whole frame missing.
 """
