@@ -99,7 +99,7 @@ sensor:
   patch_fraction: 0.03  # image share lost to random dropout patches
   patch_cell: 12        # patch size scale, px at 424 wide
   pixel_dropout_side: 0.0
-  pixel_dropout_top: 0.6 # the real top camera returns few valid pixels (RIG.md shares)
+  pixel_dropout_top: 0.6 # the real top camera returns few valid pixels (docs/RIG.md shares)
   edge_jump: 0.04       # depth step that makes a pixel a depth edge
   flying_probability: 0.3
   flying_max_trail: 0.6
