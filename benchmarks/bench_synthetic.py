@@ -150,6 +150,39 @@ NOTES = [
 ]
 
 
+def collections_markdown(g) -> list[str]:
+    """How the default's training and test collections differ: what was drawn for each
+    (semkp.synthetic.collection), as a table."""
+    a, b = draw_collection(g, "train"), draw_collection(g, "test")
+    build = lambda c: 1000 * np.linalg.norm(c.calib.true.t - c.calib.nominal.t, axis=1).mean()
+    resid = lambda c: 1000 * np.linalg.norm(c.calib.merged.t - c.calib.true.t, axis=1).mean()
+    rows = [("camera moved by the rebuild (mean)", f"{build(a):.1f} mm", f"{build(b):.1f} mm"),
+            ("calibration residual (mean translation)", f"{resid(a):.2f} mm", f"{resid(b):.2f} mm"),
+            ("kicked cameras (from scan)", str(a.drawn["kicked_cameras"] or "none"),
+             str(b.drawn["kicked_cameras"] or "none")),
+            ("lower rows' height z", f"{a.drawn['lower_z']:.3f} m", f"{b.drawn['lower_z']:.3f} m"),
+            ("background crop along y", "%.3f .. %.3f m" % tuple(a.drawn["box_y"]),
+             "%.3f .. %.3f m" % tuple(b.drawn["box_y"]))]
+    for key in ("noise_scale", "hole_scale", "flying_scale"):
+        rows.append((f"{key.replace('_', ' ')} (multiplier)", f"{a.drawn[key]:.2f}", f"{b.drawn[key]:.2f}"))
+    rows.append(("missing-frame probability", f"{a.drawn['missing_frame_probability']:.4f}",
+                 f"{b.drawn['missing_frame_probability']:.4f}"))
+    for key in ("hip_height", "body_length", "chest_depth", "rib_width", "hip_width",
+                "neck_diameter"):
+        rows.append((f"{key.replace('_', ' ')} mean shift", f"{100 * a.drawn['size_shift'][key]:+.1f} %",
+                     f"{100 * b.drawn['size_shift'][key]:+.1f} %"))
+    rows += [("hump / tail rate", f"{a.drawn['hump_probability']:.2f} / {a.drawn['tail_probability']:.2f}",
+              f"{b.drawn['hump_probability']:.2f} / {b.drawn['tail_probability']:.2f}")]
+    for key in ("leg_swing", "neck_pitch", "yaw"):
+        rows.append((f"posture range: {key.replace('_', ' ')}", f"+-{a.drawn['posture'][key]:.1f} deg",
+                     f"+-{b.drawn['posture'][key]:.1f} deg"))
+    return ["", "## The default's two data collections", "",
+            "Drawn by `semkp.synthetic.collection.draw_collection` (seeded by the cohort name; "
+            "spreads in the `collection:` section of conf/synthetic/default.yaml):", "",
+            "| per-collection parameter | train collection | test collection |", "|---|---|---|"
+            ] + [f"| {x} | {y} | {z} |" for x, y, z in rows]
+
+
 def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str:
     from semkp.realism import _cell
     for i, axis in enumerate("xyz"):
@@ -189,6 +222,7 @@ def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str
                 f"estimated from runs of {done} scans in all: start-up + per-scan cost x {total}")
         lines.append(f"- Default data set ({total} scans, geodesics included), 2 jobs: "
                      f"{sec / 60:.1f} min ({kind}; target <= 15 min).")
+    lines += collections_markdown(g)
     lines += NOTES
     lines += ["", "![a synthetic scan](realism_0000.png)", "",
               "Views: side (from -x, the animal's right), top, front (from -y); colours are "
