@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 UI_STAMP := $(VENV)/.installed-ui
 
-.PHONY: install train test test-all test-slow test-ui bench clean
+.PHONY: install train pretrained test test-all test-slow test-ui bench clean
 
 install: $(STAMP)
 
@@ -21,6 +21,14 @@ $(STAMP): pyproject.toml Makefile
 
 train: $(STAMP)
 	$(PY) -m semkp.train $(ARGS)
+
+# The bundled model (semkp/pretrained/): `make train`'s run (PointNet++, the CPU preset,
+# the default synthetic data) into logs/pretrained/DATE_TIME, then its best checkpoint
+# exported with provenance. An existing run: python -m semkp.pretrained.export run=RUN_DIR
+pretrained: $(STAMP)
+	run=logs/pretrained/$$(date +%Y-%m-%d_%H-%M-%S); \
+	$(PY) -m semkp.train task_name=pretrained 'tags=[pretrained]' hydra.run.dir=$$run $(ARGS) && \
+	$(PY) -m semkp.pretrained.export run=$$run
 
 test: $(STAMP)
 	$(PY) -m pytest -q -m "not slow and not ui" $(ARGS)

@@ -13,7 +13,7 @@ defaults:
   - override hydra/hydra_logging: disabled
   - _self_
 
-ckpt: null              # a checkpoint written by semkp.train
+ckpt: null              # a checkpoint written by semkp.train, or `pretrained` (the bundled model)
 input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.npz); null: data's subset
 subset: test            # test | val | train (of the DataModule; never augmented)
 out: null               # null: RUN/evaluation next to RUN/checkpoints/

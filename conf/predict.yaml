@@ -1,11 +1,12 @@
-# python -m semkp.predict ckpt=PATH input=PATH [out=DIR] [device=cuda] [method=refined]
+# python -m semkp.predict [ckpt=PATH|pretrained] input=PATH [out=DIR] [device=cuda] [method=refined]
 # Needs only the checkpoint: backbone, keypoint schema and n_points come from its meta.
 defaults:
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
   - _self_
 
-ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoints/last.ckpt)
+ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoints/last.ckpt);
+                        # null or `pretrained`: the model bundled with semkp (semkp/pretrained/)
 input: null             # one scan (.ply / .npz) or a folder of them (or an original-layout ROOT)
 out: null               # null: INPUT_FOLDER/predictions
 device: cpu             # cpu | cuda | cuda:N | auto

@@ -27,4 +27,7 @@ train: true
 test: true            # evaluate the test cohort with the best checkpoint after fit
 torch_threads: auto  # auto: the cores left beside the DataLoader workers (at least 1)
 ckpt_path: null       # resume: a checkpoint path, or "last" for this run dir's last.ckpt
+init_from: null       # start from these network weights (a checkpoint, or `pretrained`: the bundled
+                      # model); fresh optimiser, schedule and epochs; other keypoints: a new output layer
+freeze: null          # with init_from: parts kept fixed, e.g. encoder, or [encoder,decoder] (semkp.finetune)
 resume: null          # RUN_DIR: rerun that run's saved config.yaml from its last.ckpt, in RUN_DIR

@@ -21,7 +21,9 @@ Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
 Both keypoint extractions (argmax, refined) are measured on every run; `method` picks
 the one the main table, the per-scan ranking and the pictures use.
 
-Written to `out` (default: RUN/evaluation for RUN/checkpoints/X.ckpt): metrics.json,
+`ckpt=pretrained` evaluates the model bundled with semkp (semkp.pretrained).
+Written to `out` (default: RUN/evaluation for RUN/checkpoints/X.ckpt, and
+./evaluation_pretrained for the bundled model): metrics.json,
 metrics.md (also printed), per_scan.csv, error_vs_confidence.png and three-view renders
 of the best and worst scans (best_K_NAME.png, worst_K_NAME.png; manual vs predicted).
 """
@@ -41,7 +43,7 @@ import torch
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints
-from semkp.predict import (Predictor, input_rows, load_model, low_confidence_of,
+from semkp.predict import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                            parse_low_confidence)
 from semkp.uncertainty import BAD_ERROR_CM, auroc
 
@@ -181,6 +183,11 @@ def _json_safe(obj):
 
 
 def default_out_dir(ckpt: Path) -> Path:
+    """RUN/evaluation for RUN/checkpoints/X.ckpt; ./evaluation_pretrained for the bundled
+    model (never inside the installed package)."""
+    from semkp import pretrained
+    if pretrained.is_bundled(ckpt):
+        return Path.cwd() / "evaluation_pretrained"
     ckpt = Path(ckpt).expanduser()
     run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
     return run / "evaluation"
@@ -287,13 +294,15 @@ def evaluate(cfg) -> dict:
     """Load the checkpoint, gather the scans (config or `input`), evaluate; see
     `evaluate_dataset`. Raises SemkpError on bad input."""
     if cfg.get("ckpt") in (None, "", "???"):
-        raise SemkpError("evaluate needs ckpt=PATH (a checkpoint written by semkp.train)")
+        raise SemkpError("evaluate needs ckpt=PATH (a checkpoint written by semkp.train) or "
+                         "ckpt=pretrained (the bundled model)")
     method, radius = str(cfg.method), float(cfg.radius)
     if method not in METHODS:
         raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
     if not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"))
+    print(model_line(predictor), file=sys.stderr)
     low = parse_low_confidence(cfg.get("low_confidence"))
     if cfg.get("input") not in (None, ""):
         dataset, what = _scans_from_folder(cfg.input, predictor), str(cfg.input)

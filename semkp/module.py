@@ -68,8 +68,11 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, scheduler: Callable | None = None,
                  keypoint_names: Sequence[str] = (), image_every_n_epochs: int = 5,
                  pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None,
-                 log_cloud: bool = True):
+                 log_cloud: bool = True, scheduler_interval: str = "epoch"):
         super().__init__()
+        if scheduler_interval not in ("epoch", "step"):
+            raise SemkpError(f"model.scheduler_interval = {scheduler_interval!r}: expected "
+                             "epoch or step")
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
         keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]
@@ -87,6 +90,22 @@ class KeypointModule(L.LightningModule):
         self.test_curve_kp = KeypointError(m, pck_cm)
         self._image_batch = None
         self._resume_best: float | None = None
+        self._frozen: list[nn.Module] = []  # freeze=: kept in eval mode (see freeze_parts)
+
+    def freeze_parts(self, modules: Sequence[nn.Module]) -> None:
+        """Keep `modules` (parts of the net, semkp.finetune.parts_to_freeze) fixed: no
+        gradient, out of the optimiser, and in eval mode whatever train() is called
+        with, so their BatchNorm statistics stay those of the weights' own data."""
+        for m in modules:
+            m.requires_grad_(False)
+            m.eval()
+        self._frozen += list(modules)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        for m in self._frozen:
+            m.eval()
+        return self
 
     def forward(self, points: torch.Tensor, nbrs: dict | None = None) -> torch.Tensor:
         return self.net(points, nbrs)
@@ -267,8 +286,11 @@ class KeypointModule(L.LightningModule):
         return None
 
     def configure_optimizers(self):
-        opt = self.optimizer_factory(params=self.parameters())
+        # frozen parameters (freeze=) stay out: no weight decay or momentum moves them
+        opt = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
         if self.scheduler_factory is None:
             return opt
+        # interval "step": the schedule's T_max counts optimiser steps (experiment=
+        # finetune_study trains every set size for the same number of steps)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),
-                                                     "interval": "epoch"}}
+                                                     "interval": self.hparams.scheduler_interval}}

@@ -1,5 +1,7 @@
-"""`python -m semkp.predict ckpt=PATH input=PATH [out=DIR]`: keypoints for new scans.
+"""`python -m semkp.predict [ckpt=PATH] input=PATH [out=DIR]`: keypoints for new scans.
 
+Without `ckpt=` (or with `ckpt=pretrained`) it uses the model bundled with semkp
+(semkp.pretrained: a PointNet++ trained on the default synthetic data) and says so.
 Needs only the checkpoint: its `hyper_parameters["meta"]` (semkp.train.checkpoint_meta)
 carries the backbone config, the keypoint schema, the target form and the scans'
 point count. `input` is one scan or a folder of them: PLY (with or without camera
@@ -67,13 +69,48 @@ NET_MIN_POINTS = 3
 
 
 # ----------------------------------------------------------------------------- model
+def resolve_checkpoint(ckpt: str | Path) -> Path:
+    """What a `ckpt=` (or `init_from=`) value names: a path, or `pretrained` for the model
+    bundled with semkp (`semkp.pretrained.path()`; SemkpError when this installation has
+    none). The one place the name is resolved: predict, evaluate, robustness, annotate
+    and train's init_from all come through here (read_checkpoint calls it)."""
+    if str(ckpt) != "pretrained":
+        return Path(ckpt).expanduser()
+    try:
+        from semkp import pretrained
+    except ModuleNotFoundError as e:
+        if e.name not in ("semkp.pretrained", "semkp"):
+            raise  # the bundle exists but something it needs is missing: a real error
+        raise SemkpError("ckpt=pretrained: no bundled model in this installation; "
+                         "pass ckpt=PATH") from None
+    return Path(pretrained.path())
+
+
+def _bundle_as_checkpoint(ckpt: dict, path: Path) -> dict:
+    """A bundled-weights file (semkp.pretrained's format) in the layout of a Lightning
+    checkpoint of semkp.train: `state_dict` with the `net.` prefix and
+    `hyper_parameters.meta`, so every reader of checkpoints takes either."""
+    from semkp.pretrained import FORMAT_VERSION
+    if ckpt.get("format_version") != FORMAT_VERSION:
+        raise SemkpError(f"bundled-weights file of format version {ckpt.get('format_version')!r}; "
+                         f"this semkp reads version {FORMAT_VERSION}", path)
+    weights, meta = ckpt.get("state_dict"), ckpt.get("meta")
+    if not isinstance(weights, dict) or not isinstance(meta, dict):
+        raise SemkpError("bundled-weights file without a state_dict and meta", path)
+    return {"state_dict": {f"net.{k}": v for k, v in weights.items()},
+            "hyper_parameters": {"meta": meta}, "semkp_bundle": True}
+
+
 def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
     """The checkpoint's dict, checked to be a semkp one (SemkpError naming the file).
 
+    Takes a Lightning checkpoint of semkp.train or a bundled-weights file
+    (semkp.pretrained; returned in the Lightning layout, with `semkp_bundle: True`),
+    and the name `pretrained` (resolve_checkpoint).
     torch.load with weights_only=True: semkp checkpoints hold plain values only (tensors,
     numbers, strings, dicts), so nothing in the file can run code while it loads.
     """
-    path = Path(path).expanduser()
+    path = resolve_checkpoint(path)
     if not path.is_file():
         raise SemkpError("checkpoint not found", path)
     try:
@@ -89,6 +126,8 @@ def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
     except Exception as e:  # not a zip / pickle, truncated, a class that no longer exists
         raise SemkpError(f"not a readable PyTorch checkpoint ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
+    if isinstance(ckpt, dict) and ckpt.get("format") == "semkp-weights":
+        ckpt = _bundle_as_checkpoint(ckpt, path)
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
         raise SemkpError("not a Lightning checkpoint (no state_dict)", path)
     meta = (ckpt.get("hyper_parameters") or {}).get("meta")
@@ -159,13 +198,14 @@ def resolve_device(device: str | None) -> torch.device:
 def load_model(ckpt_path: str | Path, device: str = "cpu",
                min_points: int | None = None) -> Predictor:
     """Rebuild the backbone from a checkpoint's meta and load its `net.` weights.
+    `ckpt_path`: a Lightning checkpoint, a bundled-weights file, or `pretrained`.
 
     Nothing of the training config is needed. Raises SemkpError on a missing or foreign
     checkpoint, or weights that do not fit the backbone the meta describes.
     """
     from hydra.utils import instantiate
 
-    path = Path(ckpt_path).expanduser()
+    path = resolve_checkpoint(ckpt_path)
     dev = resolve_device(device)
     ckpt = read_checkpoint(path, map_location=dev)  # straight onto the GPU with device=cuda
     meta = ckpt["hyper_parameters"]["meta"]
@@ -413,6 +453,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
         raise SemkpError(f"tta_fraction={tta_fraction}: expected a share in (0, 1]")
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points)
+    log(model_line(predictor))
     threshold, source = low_confidence_of(predictor.meta, low_confidence)
     out_dir = Path(out).expanduser() if out not in (None, "") else default_out_dir(Path(inp))
     summary = PredictSummary()
@@ -442,6 +483,14 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     return summary
 
 
+def model_line(predictor: Predictor) -> str:
+    """Which model a command uses, in one line (the bundled one with its provenance)."""
+    from semkp import pretrained
+    if pretrained.is_bundled(predictor.path):
+        return f"model: {pretrained.describe()}"
+    return f"model: checkpoint {predictor.path}"
+
+
 def parse_low_confidence(value) -> float | None:
     """A config value that may be null (None), else a number (SemkpError otherwise)."""
     if value in (None, "", "null"):
@@ -456,11 +505,11 @@ def main(cfg) -> int:
     """Hydra entry point body; returns the exit status."""
     err = lambda s: print(s, file=sys.stderr)
     try:
-        for key, what in (("ckpt", "ckpt=PATH (a checkpoint written by semkp.train)"),
-                          ("input", "input=PATH (a scan, or a folder of PLY / npz scans)")):
-            if cfg.get(key) in (None, "", "???"):
-                raise SemkpError(f"predict needs {what}")
-        summary = predict_path(cfg.ckpt, cfg.input, cfg.get("out"), device=cfg.device,
+        if cfg.get("input") in (None, "", "???"):
+            raise SemkpError("predict needs input=PATH (a scan, or a folder of PLY / npz scans)")
+        # no ckpt=: the bundled model (model_line says which model ran)
+        ckpt = cfg.get("ckpt") if cfg.get("ckpt") not in (None, "", "???") else "pretrained"
+        summary = predict_path(ckpt, cfg.input, cfg.get("out"), device=cfg.device,
                                method=cfg.method, radius=float(cfg.radius),
                                low_confidence=parse_low_confidence(cfg.get("low_confidence")),
                                seed=int(cfg.seed),

@@ -177,6 +177,8 @@ def read_job(job_dir: Path) -> Job:
                if v is not None}
     config = _read_yaml(hydra_dir / "config.yaml") or _read_yaml(job_dir / "config.yaml") or {}
     num = int(job_dir.name) if job_dir.name.isdigit() else -1
+    if config.get("finetune_cell") is not None:  # experiment=finetune_study: a plain key, not a group
+        choices.setdefault("finetune_cell", str(config["finetune_cell"]))
     job = Job(job_dir, num, [str(o) for o in overrides], choices, config)
     if (job_dir / "csv" / "metrics.csv").is_file():
         job.curves, job.final = read_csv_metrics(job_dir / "csv" / "metrics.csv")
@@ -494,6 +496,113 @@ def table_robustness(jobs: list[Job]) -> str:
     return "\n\n".join(out)
 
 
+def finetune_cell(job: Job) -> tuple[str, int | None] | None:
+    """(arm, N) of an experiment=finetune_study job: arm zero_shot | scratch | finetune,
+    N its target training scans (None: zero-shot); None for other jobs."""
+    cell = job.config.get("finetune_cell")
+    if cell is None:
+        for o in job.overrides:  # a missing job has only its overrides
+            if o.startswith("finetune_cell="):
+                cell = o.split("=", 1)[1]
+    spec = (job.config.get("finetune_cells") or {}).get(cell) if cell else None
+    if spec is None and cell:  # scratch_25 -> (scratch, 25)
+        arm, _, n = str(cell).rpartition("_")
+        spec = {"arm": "zero_shot", "n": None} if cell == "zero_shot" else {"arm": arm, "n": int(n) if n.isdigit() else None}
+    if not spec:
+        return None
+    return str(spec.get("arm")), (int(spec["n"]) if spec.get("n") is not None else None)
+
+
+def _finetune_curves(jobs: list[Job]) -> dict[str, dict[int | None, list[float]]]:
+    """arm -> N -> test/kp_rmse of its ok jobs (one per seed)."""
+    out: dict[str, dict[int | None, list[float]]] = {}
+    for j in jobs:
+        cell = finetune_cell(j)
+        if cell and j.status == "ok" and "test/kp_rmse" in j.final:
+            out.setdefault(cell[0], {}).setdefault(cell[1], []).append(j.final["test/kp_rmse"])
+    return out
+
+
+def annotations_matched(scratch: dict[int, float], rmse: float) -> float | None:
+    """The N at which training from scratch reaches `rmse`, by linear interpolation of
+    RMSE in log N between the measured scratch points (mean over seeds); None when
+    `rmse` is outside their range."""
+    pts = sorted((n, v) for n, v in scratch.items() if n)
+    for (n0, v0), (n1, v1) in zip(pts, pts[1:]):
+        lo, hi = min(v0, v1), max(v0, v1)
+        if lo <= rmse <= hi and v0 != v1:
+            t = (rmse - v0) / (v1 - v0)
+            return float(np.exp(np.log(n0) + t * (np.log(n1) - np.log(n0))))
+    return None
+
+
+def table_finetune(jobs: list[Job]) -> str:
+    """Test RMSE against N from scratch and from the bundled model, the zero-shot point,
+    and how many scratch annotations each fine-tuned N matches."""
+    cells = {finetune_cell(j) for j in jobs} - {None}
+    ns = sorted({n for _, n in cells if n is not None})
+    pick = lambda arm, n: [j for j in jobs if finetune_cell(j) == (arm, n)]
+    curves = _finetune_curves(jobs)
+    scratch = {n: float(np.mean(v)) for n, v in curves.get("scratch", {}).items() if n}
+    rows = ["| target training scans | from scratch | from the bundled model | fine-tuned N matches scratch at |",
+            "|---|---|---|---|"]
+    if any(arm == "zero_shot" for arm, _ in cells):
+        rows.append(f"| 0 (zero-shot: the bundled model) | | {cell_text(pick('zero_shot', None), 'test/kp_rmse')} | |")
+    for n in ns:
+        ft = curves.get("finetune", {}).get(n)
+        match = ""
+        if ft:
+            m = float(np.mean(ft))
+            at = annotations_matched(scratch, m)
+            if at is not None:
+                match = f"N = {at:.0f} ({at - n:+.0f} scans)"
+            elif scratch:
+                best, worst = min(scratch.values()), max(scratch.values())
+                match = (f"beyond N = {max(scratch)} (better than every scratch run)" if m < best else
+                         f"below N = {min(scratch)} (worse than every scratch run)" if m > worst else "")
+        rows.append(f"| {n} | {cell_text(pick('scratch', n), 'test/kp_rmse')} | "
+                    f"{cell_text(pick('finetune', n), 'test/kp_rmse')} | {match} |")
+    steps = sorted({str(j.config.get("finetune_steps")) for j in jobs
+                    if finetune_cell(j) and j.config.get("finetune_steps") is not None})
+    return ("### Fine-tuning on a few target scans: test RMSE (cm)\n\n"
+            "Keypoint RMSE (argmax, cm) on the target test cohort, the weights after the last step "
+            f"(no validation scans); every training job ran {'/'.join(steps) or 'the same number of'} "
+            "optimiser steps. Last column: the number of target scans training from scratch needs for "
+            "the fine-tuned RMSE (log-linear between the measured scratch points; +k: k annotations "
+            "saved). Plot: `finetune_rmse.png`.\n\n" + "\n".join(rows))
+
+
+def finetune_figure(jobs: list[Job], title: str = ""):
+    """Test RMSE against N (log x): from scratch and from the bundled model (mean, bars:
+    min..max over seeds), the zero-shot RMSE as a horizontal line."""
+    from semkp.viz import plt
+    curves = _finetune_curves(jobs)
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
+    for arm, label, style in (("scratch", "from scratch", "o-"), ("finetune", "from the bundled model", "s-")):
+        pts = sorted((n, v) for n, v in curves.get(arm, {}).items() if n)
+        if not pts:
+            continue
+        x = np.array([n for n, _ in pts])
+        mean = np.array([np.mean(v) for _, v in pts])
+        err = np.array([[np.mean(v) - min(v), max(v) - np.mean(v)] for _, v in pts]).T
+        ax.errorbar(x, mean, yerr=err, fmt=style, capsize=3, label=label)
+    zero = curves.get("zero_shot", {}).get(None)
+    if zero:
+        ax.axhline(float(np.mean(zero)), ls="--", color="k", lw=1,
+                   label=f"zero-shot (bundled model): {np.mean(zero):.2f} cm")
+    ax.set_xscale("log")
+    ns = sorted({n for c in curves.values() for n in c if n})
+    if ns:
+        ax.set_xticks(ns, [str(n) for n in ns])
+        ax.minorticks_off()
+    ax.set_xlabel("annotated target training scans N")
+    ax.set_ylabel("test keypoint RMSE (cm)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title((title + ": " if title else "") + "target test cohort; bars: min..max over seeds", fontsize=9)
+    return fig
+
+
 def _shared_overrides(jobs: list[Job]) -> set[str]:
     """Overrides every job has (the command line's); the rest are the sweep's own."""
     common = set.intersection(*(set(j.overrides) for j in jobs)) if jobs else set()
@@ -523,7 +632,7 @@ def _line_key(jobs: list[Job]) -> list[str]:
     if len({j.get(CELL_KEY) for j in jobs}) > 1:
         return [CELL_KEY]  # a Table I column fixes its aug: no aug x cell product
     keys = []
-    for k in ("aug", "split", CELL_KEY):
+    for k in ("aug", "split", CELL_KEY, "finetune_cell"):
         if len({j.get(k) for j in jobs}) > 1:
             keys.append(k)
     return keys or ["aug"]
@@ -645,6 +754,8 @@ def _focus(jobs: list[Job]) -> dict[str, list[Job]]:
         out["ablation_aug"] = of_task("ablation_aug")
     if "robustness" in tasks or any((j.dir / "robustness" / "robustness.json").is_file() for j in jobs):
         out["robustness"] = of_task("robustness")
+    if "finetune_study" in tasks or any(finetune_cell(j) for j in jobs):
+        out["finetune_study"] = [j for j in jobs if finetune_cell(j)]
     return out
 
 
@@ -676,6 +787,8 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
         parts.append(table_ablation(focus["ablation_aug"]))
     if "robustness" in focus:
         parts.append(table_robustness(focus["robustness"]))
+    if "finetune_study" in focus:
+        parts.append(table_finetune(focus["finetune_study"]))
     parts.append(table_jobs(jobs))
     return "\n\n".join(parts) + "\n"
 
@@ -692,7 +805,8 @@ def plotted_jobs(jobs: list[Job]) -> list[Job]:
 def _summary(jobs: list[Job]) -> dict:
     return {"jobs": [{"num": j.num, "sweep": j.sweep, "dir": str(j.dir), "overrides": j.overrides, "status": j.status,
                       "error": j.error, "seed": j.seed,
-                      "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY) if j.get(k)},
+                      "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY, "finetune_cell")
+                                  if j.get(k)},
                       "final": j.final,
                       "curves": {k: {str(e): v for e, v in c.items()} for k, c in j.curves.items() if c}}
                      for j in jobs]}
@@ -732,6 +846,10 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
             written.append(out / fname)
         save_figure(loss_figure(plotted_jobs(jobs), name), out / "loss_curves.png")
         written.append(out / "loss_curves.png")
+        finetune = _focus(jobs).get("finetune_study")
+        if finetune:
+            save_figure(finetune_figure(finetune, name), out / "finetune_rmse.png")
+            written.append(out / "finetune_rmse.png")
     return written
 
 
@@ -755,7 +873,7 @@ def main(argv: list[str] | None = None) -> int:
         label = f"{Path(j['dir']).parent.name}/{j['num']}" if len(dirs) > 1 else j["num"]
         print(f"job {label} {j['status'].upper()}: {' '.join(j['overrides'])}: {j['error']}", file=sys.stderr)
     redone = sum(j["status"] == "superseded" for j in jobs)
-    print(f"report: {', '.join(str(f.parent) for f in files[::3])} ({len(jobs) - len(bad) - redone} of "
+    print(f"report: {', '.join(str(d) for d in dict.fromkeys(f.parent for f in files))} ({len(jobs) - len(bad) - redone} of "
           f"{len(jobs) - redone} jobs ok" + (f"; {redone} failed job(s) superseded by reruns)" if redone else ")"))
     return 0
 

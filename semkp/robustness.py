@@ -458,9 +458,13 @@ def store_calibration(ckpt_path: str | Path, calibration: Mapping) -> None:
     `low_confidence` (the threshold; left out when there was none) and
     `low_confidence_calibration` (the details). The rest of the file is unchanged."""
     import torch
-    from semkp.predict import read_checkpoint
-    path = Path(ckpt_path).expanduser()
+    from semkp.predict import read_checkpoint, resolve_checkpoint
+    path = resolve_checkpoint(ckpt_path)
     ckpt = read_checkpoint(path)
+    if ckpt.get("semkp_bundle"):  # e.g. ckpt=pretrained: the file inside the package
+        raise SemkpError("a bundled-weights file is not calibrated in place (it may be the "
+                         "model installed with semkp); calibrate a checkpoint of semkp.train, "
+                         "e.g. one fine-tuned from it with init_from=", path)
     meta = ckpt["hyper_parameters"]["meta"]
     if calibration.get("threshold") is None:
         meta.pop("low_confidence", None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import warnings
 from pathlib import Path
 
 import lightning as L
@@ -94,6 +95,46 @@ def _checkpoint_step(path: str) -> int:
                          "another one (ckpt_path=PATH) or start afresh", path) from None
 
 
+def _resumed_init_from(path: str) -> dict | None:
+    """The `init_from` record of the checkpoint a run resumes from (None if it has none)."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+        return ckpt["hyper_parameters"]["meta"].get("init_from")
+    except Exception:  # _checkpoint_step reports an unreadable checkpoint
+        return None
+
+
+def build_network(cfg: DictConfig, resuming: bool = False):
+    """The backbone for cfg's keypoint schema, with `init_from`'s weights when set
+    (semkp.finetune: weights only; a new output layer for another schema). Returns
+    (net, InitReport | None, modules to freeze). A resumed run (`resuming`) takes its
+    weights from its own checkpoint, so init_from is not read again; freeze= still
+    applies (the optimiser state holds only the unfrozen parameters)."""
+    from semkp.finetune import init_network, parse_freeze, parts_to_freeze
+    schema = KeypointSchema.from_config(cfg.keypoints)
+    net = instantiate(cfg.backbone, out_channels=schema.m)
+    init_from = cfg.get("init_from")
+    report = None
+    if init_from not in (None, "", "null"):
+        if resuming:
+            log.info("init_from=%s: not loaded, the run resumes from its own checkpoint", init_from)
+        else:
+            report = init_network(net, OmegaConf.to_container(cfg.backbone, resolve=True), schema,
+                                  str(init_from), OmegaConf.to_container(cfg.target, resolve=True))
+    frozen = parse_freeze(cfg.get("freeze"))
+    if frozen and init_from in (None, "", "null"):
+        raise SemkpError(f"freeze={','.join(frozen)} needs init_from=CKPT|pretrained: frozen "
+                         "random weights would never learn")
+    modules = parts_to_freeze(net, frozen)
+    if frozen:
+        n = sum(p.numel() for m in modules for p in m.parameters())
+        log.info("freeze: %s of %s (%d parameters) fixed, BatchNorm statistics kept",
+                 ", ".join(frozen), type(net).__name__, n)
+        if report is not None:
+            report.frozen = frozen
+    return net, report, modules
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit and test as configured; returns {metric name: value} (train/val/test)."""
     L.seed_everything(cfg.seed, workers=True)
@@ -101,12 +142,17 @@ def train(cfg: DictConfig) -> dict[str, float]:
     keep_freed_memory()  # activations reuse freed pages instead of faulting in fresh ones
     output_dir = Path(cfg.paths.output_dir)
     ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), output_dir)
-    schema = KeypointSchema.from_config(cfg.keypoints)
-    net = instantiate(cfg.backbone, out_channels=schema.m)
+    net, init_report, frozen = build_network(cfg, resuming=ckpt_path is not None)
+    meta = checkpoint_meta(cfg)
+    if init_report is not None:  # which weights this run started from, in its checkpoints
+        meta["init_from"] = init_report.as_meta()
+    elif ckpt_path and cfg.get("init_from") not in (None, "", "null"):  # resumed: keep the record
+        meta["init_from"] = _resumed_init_from(ckpt_path)
     # _partial_ here and below: objects go in as-is (instantiate would turn a dataclass
     # or dict passed as a kwarg into a config node, which checkpoints cannot hold).
     datamodule = instantiate(cfg.data, _partial_=True)(precompute=net.make_precompute())
-    model = instantiate(cfg.model, _partial_=True)(net=net, meta=checkpoint_meta(cfg))
+    model = instantiate(cfg.model, _partial_=True)(net=net, meta=meta)
+    model.freeze_parts(frozen)
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))
     status = "failed"
@@ -123,7 +169,10 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 lg.start(resumed_step)
         metrics: dict[str, float] = {}
         if cfg.get("train", True):
-            trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
+            with warnings.catch_warnings():
+                if frozen:  # freeze=: its BatchNorm layers are in eval mode on purpose
+                    warnings.filterwarnings("ignore", r"Found \d+ module\(s\) in eval mode")
+                trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
         if cfg.get("test", True):
             best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""

@@ -31,17 +31,10 @@ HEAT_CACHE = 32
 
 def resolve_checkpoint(ckpt: str | Path) -> Path:
     """ckpt=PATH as a Path; ckpt=pretrained: the model bundled with semkp
-    (`semkp.pretrained.path()`), or SemkpError when this installation has none."""
-    if str(ckpt) != "pretrained":
-        return Path(ckpt).expanduser()
-    try:
-        from semkp import pretrained
-    except ModuleNotFoundError as e:
-        if e.name not in ("semkp.pretrained", "semkp"):
-            raise  # the bundle exists but something it needs is missing: a real error
-        raise SemkpError("ckpt=pretrained: no bundled model in this installation; "
-                         "pass ckpt=PATH") from None
-    return Path(pretrained.path())
+    (`semkp.pretrained.path()`), or SemkpError when this installation has none. The
+    project's one resolution of the name, semkp.predict.resolve_checkpoint."""
+    from semkp.predict import resolve_checkpoint as resolve
+    return resolve(ckpt)
 
 
 def quantize_heat(heat: np.ndarray) -> np.ndarray:

@@ -455,6 +455,19 @@ class KPConvNet(nn.Module):
         self.activation = _activation(output_activation)
 
     # ------------------------------------------------------------------ API
+    # What fine-tuning needs to know (semkp.finetune: init_from=, freeze=).
+    #: Constructor arguments that change no weight and not what the weights compute
+    #: (BatchNorm's running-average speed, where kernels are cached, search threads).
+    WEIGHT_NEUTRAL_ARGS = ("out_channels", "bn_momentum", "kernel_cache_dir", "workers")
+    #: The layer whose outputs are the keypoints: another keypoint schema starts it anew.
+    OUTPUT_LAYER = "head.1"
+
+    def parts(self) -> dict[str, list[nn.Module]]:
+        """The parts `freeze=` names. encoder: every level's KPConv blocks (the simple
+        block, the strided and the bottleneck blocks); decoder: the unary layers after
+        each upsampling; head: the last unary and the output layer."""
+        return {"encoder": list(self.encoder), "decoder": list(self.decoder), "head": [self.head]}
+
     def make_precompute(self) -> KPConvPrecompute:
         """Picklable `f(points np (B, n, 3) float32) -> dict[str, Tensor]` (CPU)."""
         return self._precompute

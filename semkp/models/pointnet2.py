@@ -301,6 +301,20 @@ class PointNet2(nn.Module):
                                   nn.Linear(hidden[-1] if hidden else coarse, out_channels))
         self.out_channels = out_channels
 
+    # -- what fine-tuning needs to know (semkp.finetune: init_from=, freeze=)
+    #: Constructor arguments that change no weight and not what the weights compute
+    #: (training regularisation and how neighbourhoods are searched): a checkpoint's
+    #: weights may go into a network that differs from theirs only in these.
+    WEIGHT_NEUTRAL_ARGS = ("out_channels", "dropout", "fps", "search", "workers")
+    #: The layer whose outputs are the keypoints: another keypoint schema starts it anew.
+    OUTPUT_LAYER = "head.2"
+
+    def parts(self) -> dict[str, list[nn.Module]]:
+        """The parts `freeze=` names. encoder: the set-abstraction levels (sampling,
+        grouping and their MLPs: the features of every scale); decoder: the feature
+        propagation levels; head: the per-point MLP and the output layer."""
+        return {"encoder": list(self.sa), "decoder": list(self.fp), "head": [self.head]}
+
     def make_precompute(self) -> PointNet2Neighbourhoods:
         """The picklable `f(points (B, n, 3) float32 ndarray) -> dict[str, Tensor]` for collate."""
         return self.neighbourhoods
