@@ -6,6 +6,7 @@ train: true
 test: true
 torch_threads: auto
 ckpt_path: null
+resume: null
 keypoints:
   names:
   - right_rear_leg
@@ -27,7 +28,30 @@ target:
 data:
   source:
     generator:
-      version: 1
+      cameras:
+        top:
+        - 9
+        right_lower:
+        - 0
+        - 1
+        - 2
+        - 3
+        right_upper:
+        - 4
+        - 10
+        - 11
+        - 12
+        left_lower:
+        - 5
+        - 6
+        - 7
+        - 8
+        left_upper:
+        - 13
+        - 14
+        - 15
+        - 16
+      version: 2
       seed: 0
       n_points: 20000
       cohorts:
@@ -108,25 +132,46 @@ data:
         race_center_x: 0.85
         race_width: 0.84
         floor_z: -1.2
-        animal_y: -0.3
+        animal_y: 0.425
         center_y: 0.45
         camera_spacing: 0.37
         side_x: 0.93
-        lower_z: -0.38
-        lower_pitch: 5.0
+        lower_z: -0.33
+        lower_pitch: 0.0
         upper_z: 0.42
         upper_pitch: 25.0
         top_z: 0.85
         top_y: 0.4
-        calibration_rotation: 0.12
-        calibration_translation: 0.0016
         kickboard_height: 0.45
         rail_z: 0.45
         box_margin: 0.015
         floor_margin: 0.03
         box_y:
-        - -0.8
-        - 1.45
+        - -0.46
+        - 1.08
+        depth_clamp_margin: 0.0
+        depth_clamp_margin_upper: 0.0
+      collection:
+        scans_per_collection: 0
+        build_rotation: 1.0
+        build_translation: 0.01
+        residual_rotation: 0.12
+        residual_translation: 0.0016
+        kick_probability: 0.03
+        kick_rotation: 1.0
+        kick_translation: 0.01
+        kick_onset: 200
+        lower_z: 0.015
+        box_y: 0.02
+        depth_clamp_margin: 0.0
+        noise_scale: 0.15
+        hole_scale: 0.3
+        flying_scale: 0.3
+        missing_frame_max: 0.01
+        population_shift: 0.03
+        hump_shift: 0.05
+        tail_shift: 0.03
+        posture_scale: 0.15
       sensor:
         width: 424
         height: 240
@@ -145,7 +190,7 @@ data:
         pixel_dropout_top: 0.6
         edge_jump: 0.04
         flying_probability: 0.3
-        flying_max_trail: 0.3
+        flying_max_trail: 0.6
         missing_frame_probability: 0.0
       filter:
         max_points: 60000
@@ -174,6 +219,7 @@ data:
   num_workers: 2
   seed: ${oc.select:seed,0}
   pin_memory: false
+  test_curve: 0
 split:
   n_train: null
   val_fraction: 0.1
@@ -264,6 +310,7 @@ model:
   scheduler: ${optim.scheduler}
   keypoint_names: ${keypoints.names}
   image_every_n_epochs: 5
+  log_cloud: true
   pck_cm:
   - 5.0
   - 10.0
@@ -274,20 +321,28 @@ callbacks:
     filename: epoch_{epoch:03d}
     monitor: val/kp_rmse
     mode: min
-    save_last: true
+    save_last: false
     auto_insert_metric_name: false
   lr_monitor:
     _target_: lightning.pytorch.callbacks.LearningRateMonitor
     logging_interval: epoch
+  last_checkpoint:
+    _target_: lightning.pytorch.callbacks.ModelCheckpoint
+    dirpath: ${paths.output_dir}/checkpoints
+    filename: last
+    monitor: null
+    save_top_k: 1
+    every_n_epochs: 1
+    enable_version_counter: false
 logger:
   tensorboard:
-    _target_: lightning.pytorch.loggers.TensorBoardLogger
+    _target_: semkp.loggers.TensorBoardLogger
     save_dir: ${paths.output_dir}/tensorboard
     name: null
     version: ''
     default_hp_metric: false
   csv:
-    _target_: lightning.pytorch.loggers.CSVLogger
+    _target_: semkp.loggers.CSVLogger
     save_dir: ${paths.output_dir}
     name: csv
     version: ''
