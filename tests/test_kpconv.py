@@ -138,6 +138,7 @@ def test_calibrated_caps_cover_the_quantile():
 
 # --------------------------------------------------------------------------- kernels
 def test_kernel_points_fit_is_centred_inside_the_ball_and_deterministic(tmp_path):
+    ops._KERNEL_MEMO.clear()  # a KPConv built by an earlier test memoised this fit
     kp = ops.kernel_points(15, "center", cache_dir=tmp_path / "a")
     assert kp.shape == (15, 3)
     np.testing.assert_array_equal(kp[0], 0.0)  # KPConv's fixed centre
