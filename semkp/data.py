@@ -391,3 +391,14 @@ class KeypointDataModule(L.LightningDataModule):
         if not self.datasets:
             self.setup()
         return self.datasets[name]
+
+
+def datamodule_for_checkpoint(data_cfg, meta: dict):
+    """The configured DataModule, set up for evaluation, built with a checkpoint's
+    keypoint schema and target (meta of semkp.train.checkpoint_meta), not the config's:
+    evaluate and robustness score a model on the targets it was trained for."""
+    from hydra.utils import instantiate
+    dm = instantiate(data_cfg, _partial_=True)(
+        target=meta.get("target") or {}, keypoints=meta["keypoints"], precompute=None)
+    dm.setup("test")
+    return dm

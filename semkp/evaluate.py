@@ -154,11 +154,8 @@ def markdown(summary: dict, extraction: dict, method: str, pck_cm: Sequence[floa
 def _scans_from_config(cfg, predictor: Predictor, subset: str):
     """The ScanDataset of `subset` from the configured DataModule, built with the
     checkpoint's schema and target (not the config's)."""
-    from hydra.utils import instantiate
-    dm = instantiate(cfg.data, _partial_=True)(
-        target=predictor.meta.get("target") or {}, keypoints=predictor.meta["keypoints"],
-        precompute=None)
-    dm.setup("test")
+    from semkp.data import datamodule_for_checkpoint
+    dm = datamodule_for_checkpoint(cfg.data, predictor.meta)
     if subset not in dm.datasets:
         raise SemkpError(f"subset={subset}: expected train, val or test")
     return dm.datasets[subset]

@@ -505,11 +505,8 @@ def _scan_paths(cfg, predictor: Predictor, subset: str) -> tuple[list[Path], str
         files = find_scans(cfg.input)
         check_keypoint_count(files, predictor.schema.m)
         return files, str(cfg.input)
-    from hydra.utils import instantiate
-    dm = instantiate(cfg.data, _partial_=True)(
-        target=predictor.meta.get("target") or {}, keypoints=predictor.meta["keypoints"],
-        precompute=None)
-    dm.setup("test")
+    from semkp.data import datamodule_for_checkpoint
+    dm = datamodule_for_checkpoint(cfg.data, predictor.meta)
     if subset not in dm.files:
         raise SemkpError(f"subset={subset}: expected train, val or test")
     return list(dm.files[subset]), f"{cfg.data.source.kind} data, {subset} set"
