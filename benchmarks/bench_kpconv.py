@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from semkp.models import build_backbone
 from semkp.shapes import ellipsoid_cloud
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,11 +67,10 @@ def _median_time(fn, repeats: int) -> tuple[float, float]:
 def run_case(n: int, batch: int, width: int, repeats: int, device: str, profile: bool) -> dict:
     import torch
 
-    from semkp.models.kpconv import KPConvNet
 
     torch.manual_seed(0)
     dev = torch.device(device)
-    net = KPConvNet(out_channels=6, first_features=width).to(dev)
+    net = build_backbone("kpconv", "paper", out_channels=6, first_features=width).to(dev)
     pre = net.make_precompute()
     pts_np = np.stack([ellipsoid_cloud(n, seed=s) for s in range(batch)])
     pts = torch.from_numpy(pts_np).to(dev)

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from semkp.models import build_backbone
 from semkp.memory import keep_freed_memory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -90,12 +91,12 @@ def run_one(n: int, batch: int, repeat: int, width: float, torch_search: bool, d
     import torch
     from scipy.spatial import cKDTree
 
-    from semkp.models import PointNet2, sampling
+    from semkp.models import sampling
 
     dev = torch.device(device)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
     torch.manual_seed(0)
-    model = PointNet2(out_channels=6, width=width).to(dev)
+    model = build_backbone("pointnet2", "paper", out_channels=6, width=width).to(dev)
     pre = model.make_precompute()
     pts_np = np.stack([toy_animal(n, seed=s) for s in range(batch)])
     pts = torch.from_numpy(pts_np).to(dev)

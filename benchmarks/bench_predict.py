@@ -47,7 +47,7 @@ def make_predictor(backbone: str, device: str, n_points: int):
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    from semkp.predict import Predictor
+    from semkp.inference import Predictor
     from semkp.scan import CATTLE
     cfg = OmegaConf.load(Path(__file__).resolve().parent.parent / "conf" / "backbone" / f"{backbone}.yaml")
     net = instantiate(cfg, out_channels=CATTLE.m).eval().to(device)

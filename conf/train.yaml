@@ -8,19 +8,22 @@ defaults:
   - split: full
   - aug: all
   - backbone: pointnet2
-  - optim: sgd
+  - optim: adam             # AdamW + cosine (make train); preset=paper: the paper's SGD
   - model: default
   - callbacks: default
   - logger: tensorboard
   - trainer: cpu
   - preset: cpu             # cpu (make train) | paper (GPU): sizes, optimiser, epochs
-  - optional preset_backbone: ${preset}_${backbone}
+  - preset_backbone: ${preset}_${backbone}   # one file per preset x backbone: a missing one fails here
   - paths: default
   - hydra: default
   - experiment: null
   - debug: null
 
 task_name: train
+sweep_epochs:         # epochs of the paper's sweeps (conf/experiment/): its 50 and 150;
+  short: 50           # preset=cpu_sweep shortens them (30, 90); semkp.report reads them
+  long: 150
 tags: [dev]
 seed: 42
 train: true

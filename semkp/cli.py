@@ -1,11 +1,20 @@
 """Shared plumbing of the `python -m semkp.X` Hydra apps."""
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 from typing import Callable
 
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+def _conf_dir() -> str:
+    """The repository's conf/ (a source checkout, an editable install), else the copy an
+    installed wheel carries as semkp/conf (pyproject.toml's package-dir)."""
+    here = Path(__file__).resolve().parent
+    repo = here.parent / "conf"
+    return str(repo if (repo / "train.yaml").is_file() else here / "conf")
+
+
+CONF_DIR = _conf_dir()
 
 
 def hydra_entry(config_name: str, body: Callable[[object], int | None]) -> None:
@@ -22,3 +31,19 @@ def hydra_entry(config_name: str, body: Callable[[object], int | None]) -> None:
 
     _app()
     sys.exit(status["rc"])
+
+
+@functools.lru_cache(maxsize=None)
+def _conf_values(config_name: str) -> dict:
+    import yaml
+    path = Path(CONF_DIR) / f"{config_name}.yaml"
+    data = yaml.safe_load(path.read_text()) or {}
+    return {k: v for k, v in data.items() if k not in ("defaults", "hydra")}
+
+
+def conf_values(config_name: str) -> dict:
+    """The top-level values of conf/<config_name>.yaml (its defaults list and hydra
+    section left out), for Python callers of what that config drives: the file is the one
+    place those defaults are written."""
+    import copy
+    return copy.deepcopy(_conf_values(config_name))

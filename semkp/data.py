@@ -222,7 +222,7 @@ def _worker_init(worker_id: int) -> None:
 
 
 # ----------------------------------------------------------------------------- datamodule
-def _plain(cfg) -> dict | None:
+def _as_dicts(cfg) -> dict | None:
     """A (possibly OmegaConf) mapping as plain resolved dicts (picklable, no parents)."""
     if cfg is None:
         return None
@@ -232,7 +232,7 @@ def _plain(cfg) -> dict | None:
             return OmegaConf.to_container(cfg, resolve=True)
     except ImportError:  # pragma: no cover - omegaconf comes with hydra
         pass
-    return {k: _plain(v) if isinstance(v, Mapping) else v for k, v in dict(cfg).items()}
+    return {k: _as_dicts(v) if isinstance(v, Mapping) else v for k, v in dict(cfg).items()}
 
 
 def _as_object(obj):
@@ -263,18 +263,21 @@ class KeypointDataModule(L.LightningDataModule):
     whose keypoint count is not the schema's) raises SemkpError in setup, before training.
     """
 
-    def __init__(self, source: Mapping, split: Mapping | None = None, aug: Mapping | None = None,
-                 target: Mapping | None = None, keypoints: Mapping | None = None,
-                 batch_size: int = 4, eval_batch_size: int | None = None,
-                 train_points: int | None = 16384, num_workers: int = 0, seed: int = 0,
-                 pin_memory: bool = False, precompute: Callable | None = None,
-                 test_curve: int = 0):
+    def __init__(self, *, source: Mapping, split: Mapping, aug: Mapping | None, target: Mapping,
+                 keypoints: Mapping, batch_size: int, eval_batch_size: int | None,
+                 train_points: int | None, num_workers: int, seed: int, pin_memory: bool,
+                 test_curve: int, precompute: Callable | None = None):
+        # Every value is conf/data/'s (data/_base.yaml and the source file); only
+        # `precompute` comes from code (the backbone's neighbourhood function).
         super().__init__()
-        self.source = _plain(source) or {}
-        self.split = {"n_train": None, "val_fraction": 0.1, "seed": 0, **(_plain(split) or {})}
-        self.aug = check_config(_plain(aug))
-        self.target = _plain(target) or {}
-        self.schema = KeypointSchema.from_config(_plain(keypoints)) if keypoints else CATTLE
+        self.source = _as_dicts(source) or {}
+        self.split = _as_dicts(split) or {}
+        missing = [k for k in ("n_train", "val_fraction", "seed") if k not in self.split]
+        if missing:
+            raise SemkpError(f"data.split: missing {', '.join(missing)} (see conf/split/full.yaml)")
+        self.aug = check_config(_as_dicts(aug))
+        self.target = _as_dicts(target) or {}
+        self.schema = KeypointSchema.from_config(_as_dicts(keypoints))
         self.batch_size = int(batch_size)
         self.eval_batch_size = int(eval_batch_size or batch_size)
         self.train_points = train_points

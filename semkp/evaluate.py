@@ -42,9 +42,9 @@ import torch
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints
-from semkp.predict import (Predictor, input_rows, load_model, low_confidence_of, model_line,
-                           parse_low_confidence)
+from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints, keypoint_errors_cm
+from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+                             parse_low_confidence)
 from semkp.uncertainty import BAD_ERROR_CM, auroc
 
 DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
@@ -64,7 +64,7 @@ def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
     for method in METHODS:
         kp = extract_keypoints(h, p, method, radius)[0]
         out["predicted"][method] = kp.cpu().numpy()
-        out["errors"][method] = ((kp - keypoints.float()).norm(dim=-1).double() * 100.0).cpu().numpy()
+        out["errors"][method] = keypoint_errors_cm(h, p, keypoints[None], method, radius)[0].cpu().numpy()
     out["confidence"] = confidence(h)[0].double().cpu().numpy()
     out["heat_mse"] = float((heat.double() - target.double()).square().mean())
     return out
@@ -191,14 +191,23 @@ def default_out_dir(ckpt: Path) -> Path:
 
 
 # ----------------------------------------------------------------------------- run
-def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, method: str = "refined",
-                     radius: float = DEFAULT_RADIUS, pck_cm: Sequence[float] = DEFAULT_PCK_CM,
-                     n_render: int = 2, seed: int = 0, progress: bool = True,
-                     title: str = "evaluation", log=print,
-                     low_confidence: float | None = None) -> dict:
+#: evaluate_dataset's options; their defaults are conf/evaluate.yaml's.
+OPTIONS = ("method", "radius", "pck_cm", "n_render", "seed", "progress", "low_confidence")
+
+
+def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = "evaluation",
+                     log=print, **options) -> dict:
     """Evaluate every scan of `dataset` (a semkp.data.ScanDataset without augmentation)
     and write the outputs of the module docstring; returns metrics.json's dict.
+    `options`: any of OPTIONS; the others take conf/evaluate.yaml's values.
     low_confidence None: the checkpoint's calibrated threshold, else 0.6."""
+    from semkp.cli import conf_values
+    unknown = sorted(set(options) - set(OPTIONS))
+    if unknown:
+        raise SemkpError(f"evaluate: unknown option {unknown[0]}; expected one of {', '.join(OPTIONS)}")
+    o = {**{k: conf_values("evaluate")[k] for k in OPTIONS}, **options}
+    method, radius, pck_cm = str(o["method"]), float(o["radius"]), tuple(float(r) for r in o["pck_cm"])
+    n_render, seed, progress, low_confidence = int(o["n_render"]), int(o["seed"]), bool(o["progress"]), o["low_confidence"]
     from tqdm import tqdm
     from semkp import viz
     if method not in METHODS:

@@ -25,14 +25,12 @@ weights around them stay fixed would shift every feature).
 """
 from __future__ import annotations
 
-import inspect
 import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
 
-import torch
 from torch import nn
 
 from semkp.errors import SemkpError
@@ -66,21 +64,20 @@ def _class_of(target: str):
 
 
 def _effective(cfg: Mapping, cls) -> dict:
-    """The constructor arguments a backbone config gives, with the class's defaults for
+    """The constructor arguments a backbone config gives, with conf/backbone/'s values for
     those it leaves out (a checkpoint from an older semkp may lack a newer argument)."""
-    defaults = {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
-                if p.default is not inspect.Parameter.empty}
-    given = {k: v for k, v in dict(cfg).items() if not str(k).startswith("_")}
-    return _plain({**defaults, **given})
+    from semkp.models import complete_backbone_config
+    full = complete_backbone_config(cfg)
+    return _tuples_as_lists({k: v for k, v in full.items() if not str(k).startswith("_")})
 
 
-def _plain(x):
+def _tuples_as_lists(x):
     """Tuples as lists: config values from YAML, a checkpoint's meta and a signature's
     defaults compare alike (numbers: `_same`)."""
     if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
+        return {k: _tuples_as_lists(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
+        return [_tuples_as_lists(v) for v in x]
     return x
 
 
@@ -162,7 +159,7 @@ def init_network(net: nn.Module, backbone_cfg: Mapping, schema: KeypointSchema,
     not fit. `target` (this run's heat target) only adds a warning when it is not the
     checkpoint's."""
     from semkp import pretrained
-    from semkp.predict import read_checkpoint, resolve_checkpoint
+    from semkp.inference import read_checkpoint, resolve_checkpoint
     path = resolve_checkpoint(init_from)
     ckpt = read_checkpoint(path)
     meta = ckpt["hyper_parameters"]["meta"]

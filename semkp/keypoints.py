@@ -26,7 +26,6 @@ from __future__ import annotations
 import torch
 
 from semkp.errors import SemkpError
-from semkp.metrics import argmax_keypoints
 
 METHODS = ("argmax", "refined")
 
@@ -37,6 +36,12 @@ DEFAULT_RADIUS = 0.03
 __all__ = ["METHODS", "DEFAULT_RADIUS", "peak_index", "confidence", "argmax_keypoints",
            "refined_keypoints", "extract_keypoints"]
 
+
+
+def argmax_keypoints(heat: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """heat (B, n, m), points (B, n, 3) -> coordinates (B, m, 3) of each channel's argmax."""
+    idx = heat.argmax(dim=1)                                          # (B, m)
+    return torch.gather(points, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
 
 def peak_index(heat: torch.Tensor) -> torch.Tensor:
     """heat (B, n, m) -> (B, m) int64, the row of each channel's highest heat."""
@@ -77,3 +82,13 @@ def extract_keypoints(heat: torch.Tensor, points: torch.Tensor, method: str = "a
             raise SemkpError(f"keypoint radius = {radius}: expected a positive number of metres")
         return refined_keypoints(heat, points, radius)
     raise SemkpError(f"keypoint method '{method}': expected one of {', '.join(METHODS)}")
+
+
+def keypoint_errors_cm(heat: torch.Tensor, points: torch.Tensor, keypoints: torch.Tensor,
+                       method: str = "argmax", radius: float = DEFAULT_RADIUS) -> torch.Tensor:
+    """The one keypoint error of semkp: heat (B, n, m), points (B, n, 3) m, annotated
+    keypoints (B, m, 3) m -> (B, m) float64 centimetres, |extracted - annotated| with the
+    keypoints extracted by `method`. Training's test metrics (semkp.metrics.KeypointError)
+    and semkp.evaluate both call it, so they agree on the same checkpoint and scans."""
+    kp = extract_keypoints(heat.float(), points.float(), method, radius)
+    return (kp - keypoints.float()).norm(dim=-1).double() * 100.0

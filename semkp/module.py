@@ -24,7 +24,7 @@ def rng_states() -> dict:
     """torch (CPU, CUDA), numpy and Python global RNG states, as plain values and tensors
     (checkpoints load with weights_only=True)."""
     np_state = np.random.get_state()
-    out = {"torch": torch.get_rng_state(), "python": _plain(random.getstate()),
+    out = {"torch": torch.get_rng_state(), "python": _lists(random.getstate()),
            "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)),
                      "pos": int(np_state[2]), "has_gauss": int(np_state[3]),
                      "gauss": float(np_state[4])}}
@@ -43,8 +43,8 @@ def set_rng_states(states: dict) -> None:
         torch.cuda.set_rng_state_all(states["cuda"])
 
 
-def _plain(x):
-    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+def _lists(x):
+    return [_lists(v) for v in x] if isinstance(x, (tuple, list)) else x
 
 
 def _tuples(x):
@@ -65,10 +65,11 @@ class KeypointModule(L.LightningModule):
     form and the preprocessing (`n_points`); see `semkp.train.checkpoint_meta`.
     """
 
-    def __init__(self, net: nn.Module, optimizer: Callable, scheduler: Callable | None = None,
-                 keypoint_names: Sequence[str] = (), image_every_n_epochs: int = 5,
-                 pck_cm: Sequence[float] = (5.0, 10.0), meta: dict | None = None,
-                 log_cloud: bool = True, scheduler_interval: str = "epoch"):
+    def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
+                 keypoint_names: Sequence[str], image_every_n_epochs: int,
+                 pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
+                 refine_radius: float, meta: dict | None = None):
+        # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
             raise SemkpError(f"model.scheduler_interval = {scheduler_interval!r}: expected "
@@ -83,7 +84,10 @@ class KeypointModule(L.LightningModule):
         m = len(self.names)
         self.train_loss, self.val_loss, self.test_loss = MeanMetric(), MeanMetric(), MeanMetric()
         self.val_kp = KeypointError(m, pck_cm)
+        # the test cohort is scored by both extractions, as semkp.evaluate scores it:
+        # test/kp_rmse (argmax, the paper's) and test/refined/kp_rmse (semkp.keypoints)
         self.test_kp = KeypointError(m, pck_cm)
+        self.test_kp_refined = KeypointError(m, pck_cm, method="refined", radius=refine_radius)
         self.val_kp_best = MinMetric()
         # the test cohort's curve per epoch (data.test_curve): never used to pick a model
         self.test_curve_loss = MeanMetric()
@@ -149,7 +153,8 @@ class KeypointModule(L.LightningModule):
         if not all(torch.isfinite(p).all() for p in self.parameters()):
             return ("the weights are already non-finite, so no checkpoint was written "
                     "(checkpoints/last.ckpt holds the last finished epoch)")
-        ckpt_cb = trainer.checkpoint_callback
+        from semkp.callbacks import find_callback
+        ckpt_cb = find_callback(trainer)
         folder = Path(getattr(ckpt_cb, "dirpath", None) or Path(trainer.default_root_dir) / "checkpoints")
         rank = trainer.global_rank
         path = folder / ("last_good.ckpt" if rank == 0 else f"last_good-rank{rank}.ckpt")
@@ -166,13 +171,24 @@ class KeypointModule(L.LightningModule):
             return f"the last good state could not be saved ({type(e).__name__}: {e})"
         return f"the last good state (before this step) is in {path}"
 
-    def on_fit_start(self) -> None:
-        # Folder data carries no preprocess config: the meta's n_points (what inference
-        # subsamples scans to) is the training scans' point count, read by the data module.
+    def _record_data_meta(self) -> None:
+        # The data module owns what the scans are: the meta's n_points (what inference
+        # subsamples scans to) is the training scans' point count it read, and
+        # train_points what it draws per training scan; not values copied from a config.
         meta = self.hparams.get("meta")
         dm = getattr(self.trainer, "datamodule", None)
-        if isinstance(meta, dict) and not meta.get("n_points") and getattr(dm, "n_points", None):
+        if not isinstance(meta, dict) or dm is None:
+            return
+        if getattr(dm, "n_points", None):
             meta["n_points"] = int(dm.n_points)
+        if hasattr(dm, "train_points"):
+            meta["train_points"] = dm.train_points
+
+    def on_fit_start(self) -> None:
+        self._record_data_meta()
+
+    def on_test_start(self) -> None:
+        self._record_data_meta()
 
     def on_train_start(self) -> None:
         self.val_kp_best.reset()  # the sanity check must not count as an epoch
@@ -230,14 +246,12 @@ class KeypointModule(L.LightningModule):
         b = batch["points"].shape[0]
         self.test_loss(loss, weight=b)
         self.test_kp.update(heat, batch["points"], batch["keypoints"])
+        self.test_kp_refined.update(heat, batch["points"], batch["keypoints"])
         self.log("test/loss", self.test_loss, on_step=False, on_epoch=True, batch_size=b)
 
     def on_test_epoch_end(self) -> None:
         self._log_keypoint_metrics("test", self.test_kp)
-
-    def predict_step(self, batch: dict, batch_idx: int) -> dict:
-        heat = self.net(batch["points"], batch.get("nbrs") or None)
-        return {"heat": heat, "name": batch.get("name")}
+        self._log_keypoint_metrics("test/refined", self.test_kp_refined)
 
     def _log_keypoint_metrics(self, stage: str, metric: KeypointError) -> dict:
         res = metric.compute()
@@ -245,7 +259,7 @@ class KeypointModule(L.LightningModule):
         for key, value in res.items():
             if key.startswith("kp_rmse_") and self.names:
                 key = f"kp_rmse/{self.names[int(key.rsplit('_', 1)[1])]}"
-            self.log(f"{stage}/{key}", value, prog_bar=key == "kp_rmse")
+            self.log(f"{stage}/{key}", value, prog_bar=key == "kp_rmse" and stage.count("/") == 0)
         return res
 
     def _log_loss_chart(self) -> None:

@@ -43,198 +43,22 @@ from __future__ import annotations
 
 import contextlib
 import json
-import pickle
-import re
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints, peak_index
+from semkp.keypoints import METHODS
 from semkp.scan import KeypointSchema
+from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+                             parse_low_confidence)
 
-#: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).
-DEFAULT_N_POINTS = 20000
-#: Between the paper's peak heat of a well seen (0.79) and a poorly seen (0.45) keypoint:
-#: the threshold of a checkpoint that carries no calibrated one (meta `low_confidence`).
-DEFAULT_LOW_CONFIDENCE = 0.6
 SCAN_SUFFIXES = (".ply", ".npz")
-#: Fewest points any backbone can take (PointNet++ interpolates from 3 neighbours).
-NET_MIN_POINTS = 3
 
-
-# ----------------------------------------------------------------------------- model
-def resolve_checkpoint(ckpt: str | Path) -> Path:
-    """What a `ckpt=` (or `init_from=`) value names: a path, or `pretrained` for the model
-    bundled with semkp (`semkp.pretrained.path()`; SemkpError when this installation has
-    none). The one place the name is resolved: predict, evaluate, robustness, annotate
-    and train's init_from all come through here (read_checkpoint calls it)."""
-    if str(ckpt) != "pretrained":
-        return Path(ckpt).expanduser()
-    try:
-        from semkp import pretrained
-    except ModuleNotFoundError as e:
-        if e.name not in ("semkp.pretrained", "semkp"):
-            raise  # the bundle exists but something it needs is missing: a real error
-        raise SemkpError("ckpt=pretrained: no bundled model in this installation; "
-                         "pass ckpt=PATH") from None
-    return Path(pretrained.path())
-
-
-def _bundle_as_checkpoint(ckpt: dict, path: Path) -> dict:
-    """A bundled-weights file (semkp.pretrained's format) in the layout of a Lightning
-    checkpoint of semkp.train: `state_dict` with the `net.` prefix and
-    `hyper_parameters.meta`, so every reader of checkpoints takes either."""
-    from semkp.pretrained import FORMAT_VERSION
-    if ckpt.get("format_version") != FORMAT_VERSION:
-        raise SemkpError(f"bundled-weights file of format version {ckpt.get('format_version')!r}; "
-                         f"this semkp reads version {FORMAT_VERSION}", path)
-    weights, meta = ckpt.get("state_dict"), ckpt.get("meta")
-    if not isinstance(weights, dict) or not isinstance(meta, dict):
-        raise SemkpError("bundled-weights file without a state_dict and meta", path)
-    return {"state_dict": {f"net.{k}": v for k, v in weights.items()},
-            "hyper_parameters": {"meta": meta}, "semkp_bundle": True}
-
-
-def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
-    """The checkpoint's dict, checked to be a semkp one (SemkpError naming the file).
-
-    Takes a Lightning checkpoint of semkp.train or a bundled-weights file
-    (semkp.pretrained; returned in the Lightning layout, with `semkp_bundle: True`),
-    and the name `pretrained` (resolve_checkpoint).
-    torch.load with weights_only=True: semkp checkpoints hold plain values only (tensors,
-    numbers, strings, dicts), so nothing in the file can run code while it loads.
-    """
-    path = resolve_checkpoint(path)
-    if not path.is_file():
-        raise SemkpError("checkpoint not found", path)
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except pickle.UnpicklingError as e:
-        text = str(e)
-        if "can still be loaded" not in text:  # not a torch file at all
-            raise SemkpError("not a readable PyTorch checkpoint", path) from None
-        found = re.search(r"GLOBAL (\S+) was not an allowed global", text)
-        what = f" ({found.group(1)})" if found else ""
-        raise SemkpError(f"checkpoint holds a pickled object{what} that safe loading "
-                         "(weights_only) refuses: not a checkpoint of semkp.train", path) from None
-    except Exception as e:  # not a zip / pickle, truncated, a class that no longer exists
-        raise SemkpError(f"not a readable PyTorch checkpoint ({type(e).__name__}: "
-                         f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
-    if isinstance(ckpt, dict) and ckpt.get("format") == "semkp-weights":
-        ckpt = _bundle_as_checkpoint(ckpt, path)
-    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
-        raise SemkpError("not a Lightning checkpoint (no state_dict)", path)
-    meta = (ckpt.get("hyper_parameters") or {}).get("meta")
-    if not isinstance(meta, dict) or not meta.get("backbone") or not meta.get("keypoints"):
-        raise SemkpError("not a semkp checkpoint: hyper_parameters has no meta with the "
-                         "backbone and keypoint schema (save it with semkp.train)", path)
-    return ckpt
-
-
-def low_confidence_of(meta: dict | None, override: float | None = None) -> tuple[float, str]:
-    """(threshold, where it came from): `override` when given ("override"), else the
-    checkpoint meta's calibrated `low_confidence` ("checkpoint"), else 0.6 ("default")."""
-    if override is not None:
-        value = float(override)
-        if not 0.0 <= value <= 1.0:
-            raise SemkpError(f"low_confidence={override}: expected a peak heat in [0, 1]")
-        return value, "override"
-    stored = (meta or {}).get("low_confidence")
-    if isinstance(stored, (int, float)) and not isinstance(stored, bool) and 0.0 <= stored <= 1.0:
-        return float(stored), "checkpoint"
-    return DEFAULT_LOW_CONFIDENCE, "default"
-
-
-def _first_sampling_level(net) -> int | None:
-    """PointNet++'s first FPS level (points it samples from the input), else None."""
-    nb = getattr(net, "neighbourhoods", None)
-    npoint = getattr(nb, "npoint", None)
-    return int(npoint[0]) if npoint else None
-
-
-@dataclass
-class Predictor:
-    """A trained backbone with what inference needs (see `load_model`)."""
-
-    net: torch.nn.Module
-    schema: KeypointSchema
-    meta: dict
-    device: torch.device
-    n_points: int
-    min_points: int
-    path: Path | None = None
-
-    @torch.inference_mode()
-    def predict(self, points: np.ndarray, method: str = "refined",
-                radius: float = DEFAULT_RADIUS) -> dict:
-        """points (n, 3) -> dict: heat (n, m), keypoints (m, 3), confidence (m,), peak (m,)."""
-        x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
-        h = self.net(x, None)
-        return {"heat": h[0].float().cpu().numpy(),
-                "keypoints": extract_keypoints(h, x, method, radius)[0].cpu().numpy(),
-                "confidence": confidence(h)[0].cpu().numpy(),
-                "peak": peak_index(h)[0].cpu().numpy()}
-
-
-def resolve_device(device: str | None) -> torch.device:
-    """'cpu' | 'cuda' | 'cuda:N' | 'auto' (cuda if available)."""
-    device = str(device or "cpu")
-    if device == "auto":
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise SemkpError(f"device={device} but torch sees no CUDA device; use device=cpu")
-    try:
-        return torch.device(device)
-    except RuntimeError as e:
-        raise SemkpError(f"device={device}: {e}") from None
-
-
-def load_model(ckpt_path: str | Path, device: str = "cpu",
-               min_points: int | None = None) -> Predictor:
-    """Rebuild the backbone from a checkpoint's meta and load its `net.` weights.
-    `ckpt_path`: a Lightning checkpoint, a bundled-weights file, or `pretrained`.
-
-    Nothing of the training config is needed. Raises SemkpError on a missing or foreign
-    checkpoint, or weights that do not fit the backbone the meta describes.
-    """
-    from hydra.utils import instantiate
-
-    path = resolve_checkpoint(ckpt_path)
-    dev = resolve_device(device)
-    ckpt = read_checkpoint(path, map_location=dev)  # straight onto the GPU with device=cuda
-    meta = ckpt["hyper_parameters"]["meta"]
-    try:
-        schema = KeypointSchema.from_config(meta["keypoints"])
-    except SemkpError as e:
-        raise SemkpError(f"checkpoint meta: {e}", path) from None
-    try:
-        net = instantiate(meta["backbone"], out_channels=schema.m)
-    except Exception as e:
-        raise SemkpError(f"cannot build the backbone of its meta ({type(e).__name__}: "
-                         f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
-    weights = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
-    if not weights:
-        raise SemkpError("checkpoint state_dict has no 'net.' weights", path)
-    try:
-        net.load_state_dict(weights, strict=True)
-    except RuntimeError as e:
-        first = str(e).splitlines()[0] + " " + (str(e).splitlines()[1].strip() if "\n" in str(e) else "")
-        raise SemkpError(f"weights do not fit the backbone of its meta ({first[:200]})", path) from None
-    net.eval().to(dev)
-    n_points = int(meta.get("n_points") or DEFAULT_N_POINTS)
-    if min_points is None:
-        first = _first_sampling_level(net)
-        min_points = first if first is not None else max(1, n_points // 10)
-    # whatever is asked, a cloud needs NET_MIN_POINTS (PointNet++'s feature propagation
-    # interpolates from 3 neighbours; fewer gave a bare ValueError deep in the network)
-    return Predictor(net=net, schema=schema, meta=meta, device=dev, n_points=n_points,
-                     min_points=max(int(min_points), NET_MIN_POINTS), path=path)
 
 
 # ----------------------------------------------------------------------------- scans
@@ -293,19 +117,6 @@ def read_points(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         raise SemkpError(f"{int(bad.sum())} of {len(points)} point(s) have NaN or inf "
                          "coordinates (remove them before predicting)", path)
     return points, camera
-
-
-def input_rows(n: int, name: str, n_points: int, min_points: int, seed: int = 0,
-               path: Path | None = None) -> np.ndarray:
-    """Rows of an n-point scan the model sees: a seeded subset of n_points as preprocess
-    draws it when n > n_points, else all. SemkpError if n < min_points."""
-    from semkp.preprocess import scan_seed, subset_indices
-    if n < min_points:
-        raise SemkpError(f"scan has {n} points, far fewer than the model's input "
-                         f"({n_points} points; at least min_points={min_points} needed)", path)
-    if n > n_points:
-        return subset_indices(n, n_points, np.random.default_rng(scan_seed(seed, name)))
-    return np.arange(n)
 
 
 # ----------------------------------------------------------------------------- outputs
@@ -389,15 +200,18 @@ def spread_heat(points: np.ndarray, rows: np.ndarray, heat: np.ndarray) -> np.nd
     return out
 
 
-def predict_scan(predictor: Predictor, path: Path, method: str = "refined",
-                 radius: float = DEFAULT_RADIUS, seed: int = 0,
-                 full_cloud: bool = True, tta: int = 1, tta_fraction: float = 0.9,
-                 tta_mirror: bool = True) -> ScanPrediction:
-    """Read one scan, pick its input rows and predict (SemkpError on bad input). With
-    `full_cloud` a subsampled scan's heat is spread back to all its points (spread_heat);
-    the keypoints and confidences are the model's on the points it saw either way.
-    tta > 1: the averaged heat of tta views (semkp.tta.predict_views)."""
+def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
+    """Read one scan, pick its input rows and predict (SemkpError on bad input).
+    `options`: method, radius, seed, full_cloud, tta, tta_fraction, tta_mirror (the
+    others of OPTIONS are ignored); what is not given takes conf/predict.yaml's value.
+    With `full_cloud` a subsampled scan's heat is spread back to all its points
+    (spread_heat); the keypoints and confidences are the model's on the points it saw
+    either way. tta > 1: the averaged heat of tta views (semkp.tta.predict_views)."""
     from semkp.tta import predict_views
+    o = predict_options(**options)
+    method, radius, seed = o["method"], float(o["radius"]), int(o["seed"])
+    full_cloud, tta, tta_fraction, tta_mirror = (bool(o["full_cloud"]), int(o["tta"]),
+                                                 float(o["tta_fraction"]), bool(o["tta_mirror"]))
     points, _ = read_points(path)
     rows = input_rows(len(points), path.stem, predictor.n_points, predictor.min_points, seed, path)
     t0 = time.perf_counter()
@@ -432,15 +246,35 @@ def default_out_dir(inp: Path) -> Path:
     return base / "predictions"
 
 
+#: conf/predict.yaml's keys that are options of predict_path (the others name the inputs).
+OPTIONS = ("device", "method", "radius", "low_confidence", "seed", "min_points", "png",
+           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror")
+
+
+def predict_options(**given) -> dict:
+    """predict_path's options: conf/predict.yaml's values, with `given` over them
+    (SemkpError naming an unknown option)."""
+    from semkp.cli import conf_values
+    unknown = sorted(set(given) - set(OPTIONS))
+    if unknown:
+        raise SemkpError(f"predict: unknown option {unknown[0]}; expected one of {', '.join(OPTIONS)}")
+    values = conf_values("predict")
+    return {**{k: values[k] for k in OPTIONS}, **given}
+
+
 def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = None,
-                 device: str = "cpu", method: str = "refined", radius: float = DEFAULT_RADIUS,
-                 low_confidence: float | None = None, seed: int = 0,
-                 min_points: int | None = None, png: bool = True, progress: bool = True,
-                 full_cloud: bool = True, tta: int = 1, tta_fraction: float = 0.9,
-                 tta_mirror: bool = True, log=print) -> PredictSummary:
+                 log=print, **options) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
-    low_confidence None: the checkpoint's calibrated threshold, else 0.6.
-    Raises SemkpError when nothing can run (checkpoint, input path, options)."""
+    `options`: any of OPTIONS (device, method, radius, low_confidence, seed, min_points,
+    png, progress, full_cloud, tta, tta_fraction, tta_mirror); the others take
+    conf/predict.yaml's values. low_confidence None: the checkpoint's calibrated
+    threshold, else 0.6. Raises SemkpError when nothing can run (checkpoint, input path,
+    options)."""
+    o = predict_options(**options)
+    device, method, radius, low_confidence = o["device"], o["method"], float(o["radius"]), o["low_confidence"]
+    seed, min_points, png, progress = int(o["seed"]), o["min_points"], bool(o["png"]), bool(o["progress"])
+    full_cloud, tta, tta_fraction, tta_mirror = (bool(o["full_cloud"]), o["tta"], o["tta_fraction"],
+                                                 bool(o["tta_mirror"]))
     from tqdm import tqdm
     t0 = time.perf_counter()
     if method not in METHODS:
@@ -461,8 +295,9 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                disable=not progress or len(files) == 1)
     for f in bar:
         try:
-            p = predict_scan(predictor, f, method, radius, seed, full_cloud, int(tta),
-                             float(tta_fraction), bool(tta_mirror))
+            p = predict_scan(predictor, f, method=method, radius=radius, seed=seed,
+                             full_cloud=full_cloud, tta=int(tta), tta_fraction=float(tta_fraction),
+                             tta_mirror=tta_mirror)
             info = prediction_json(p, predictor.schema, method, radius, threshold,
                                    predictor.path, source)
             write_prediction(out_dir, p, predictor.schema, info, png)
@@ -483,24 +318,6 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     return summary
 
 
-def model_line(predictor: Predictor) -> str:
-    """Which model a command uses, in one line (the bundled one with its provenance)."""
-    from semkp import pretrained
-    if pretrained.is_bundled(predictor.path):
-        return f"model: {pretrained.describe()}"
-    return f"model: checkpoint {predictor.path}"
-
-
-def parse_low_confidence(value) -> float | None:
-    """A config value that may be null (None), else a number (SemkpError otherwise)."""
-    if value in (None, "", "null"):
-        return None
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise SemkpError(f"low_confidence={value!r}: expected a number in [0, 1] or null") from None
-
-
 def main(cfg) -> int:
     """Hydra entry point body; returns the exit status."""
     err = lambda s: print(s, file=sys.stderr)
@@ -509,16 +326,9 @@ def main(cfg) -> int:
             raise SemkpError("predict needs input=PATH (a scan, or a folder of PLY / npz scans)")
         # no ckpt=: the bundled model (model_line says which model ran)
         ckpt = cfg.get("ckpt") if cfg.get("ckpt") not in (None, "", "???") else "pretrained"
-        summary = predict_path(ckpt, cfg.input, cfg.get("out"), device=cfg.device,
-                               method=cfg.method, radius=float(cfg.radius),
-                               low_confidence=parse_low_confidence(cfg.get("low_confidence")),
-                               seed=int(cfg.seed),
-                               min_points=cfg.get("min_points"), png=bool(cfg.png),
-                               progress=bool(cfg.progress),
-                               full_cloud=bool(cfg.get("full_cloud", True)),
-                               tta=int(cfg.get("tta", 1)),
-                               tta_fraction=float(cfg.get("tta_fraction", 0.9)),
-                               tta_mirror=bool(cfg.get("tta_mirror", True)), log=err)
+        opts = {k: cfg.get(k) for k in OPTIONS if k in cfg}
+        opts["low_confidence"] = parse_low_confidence(opts.get("low_confidence"))
+        summary = predict_path(ckpt, cfg.input, cfg.get("out"), log=err, **opts)
     except SemkpError as e:
         err(f"error: {e}")
         return 1

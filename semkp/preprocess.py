@@ -104,11 +104,33 @@ def _job(ply: Path, csv: Path, out: Path, kwargs: dict) -> tuple[str, str, str]:
     return "done", str(ply), note
 
 
-def preprocess_folder(root: str | Path, m: int = 6, n_points: int = 20000, seed: int = 0,
-                      max_snap_distance: float = 0.05, n_jobs: int = 1, overwrite: bool = False,
-                      progress: bool = True, target_form: str = "reference", eps: float = 10.0,
-                      t_coef: float = 1.0, log=print) -> PreprocessSummary:
-    """Preprocess every ROOT/clouds/*.ply; see the module docstring."""
+#: preprocess_folder's options and the config file each default is written in.
+OPTIONS = {"n_points": "preprocess", "seed": "preprocess", "max_snap_distance": "preprocess",
+           "t_coef": "preprocess", "n_jobs": "preprocess", "overwrite": "preprocess",
+           "progress": "preprocess", "m": "keypoints/cattle", "target_form": "target/reference",
+           "eps": "target/reference"}
+
+
+def preprocess_options(**given) -> dict:
+    """preprocess_folder's options: conf/preprocess.yaml's values (m: the cattle schema's
+    keypoint count, target_form / eps: conf/target/reference.yaml), `given` over them."""
+    from semkp.cli import conf_values
+    unknown = sorted(set(given) - set(OPTIONS))
+    if unknown:
+        raise SemkpError(f"preprocess: unknown option {unknown[0]}; expected one of {', '.join(OPTIONS)}")
+    pre, tgt = conf_values("preprocess"), conf_values("target/reference")
+    out = {k: pre[k] for k, src in OPTIONS.items() if src == "preprocess"}
+    out.update(m=len(conf_values("keypoints/cattle")["names"]), target_form=tgt["form"], eps=tgt["eps"])
+    return {**out, **given}
+
+
+def preprocess_folder(root: str | Path, log=print, **options) -> PreprocessSummary:
+    """Preprocess every ROOT/clouds/*.ply; see the module docstring. `options`: any of
+    OPTIONS; the others take their config file's value (preprocess_options)."""
+    o = preprocess_options(**options)
+    m, n_points, seed, max_snap_distance = o["m"], o["n_points"], o["seed"], o["max_snap_distance"]
+    n_jobs, overwrite, progress, t_coef = o["n_jobs"], o["overwrite"], o["progress"], o["t_coef"]
+    target_form, eps = o["target_form"], o["eps"]
     t0 = time.perf_counter()
     root = Path(root)
     clouds = root / io.CLOUDS

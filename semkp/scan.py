@@ -19,9 +19,11 @@ The keypoint schema (names, flip permutation) comes from config
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import dataclasses
-from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
@@ -87,11 +89,18 @@ class KeypointSchema:
             raise SemkpError(f"keypoint schema: missing key {e}") from None
 
 
-#: The cattle schema of the paper (same as conf/keypoints/cattle.yaml).
-CATTLE = KeypointSchema(
-    names=("right_rear_leg", "right_front_leg", "hip", "neck", "left_front_leg", "left_rear_leg"),
-    flip_permutation=(5, 4, 2, 3, 1, 0),
-)
+def schema_of_config(name: str) -> KeypointSchema:
+    """The keypoint schema of conf/keypoints/<name>.yaml (the one place a schema is written)."""
+    import yaml
+    from semkp.cli import CONF_DIR
+    path = Path(CONF_DIR) / "keypoints" / f"{name}.yaml"
+    if not path.is_file():
+        raise SemkpError("no such keypoint schema", path)
+    return KeypointSchema.from_config(yaml.safe_load(path.read_text()))
+
+
+#: The cattle schema of the paper: conf/keypoints/cattle.yaml, read once.
+CATTLE = schema_of_config("cattle")
 
 
 @dataclass

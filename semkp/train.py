@@ -23,15 +23,9 @@ from semkp.errors import SemkpError
 from semkp.io import atomic_path, remove_stale_temps
 from semkp.memory import keep_freed_memory
 from semkp.scan import KeypointSchema
+from semkp.callbacks import BEST_CHECKPOINT, find_callback, instantiate_named
 
 log = logging.getLogger("semkp.train")
-
-
-def _instantiate_dict(cfg: DictConfig | None) -> list:
-    """Instantiate every `_target_` entry of a {name: node} group (callbacks, loggers)."""
-    if not cfg:
-        return []
-    return [instantiate(node) for node in cfg.values() if node and "_target_" in node]
 
 
 def _resolve_ckpt(ckpt_path: str | None, output_dir: Path) -> str | None:
@@ -48,15 +42,17 @@ def _resolve_ckpt(ckpt_path: str | None, output_dir: Path) -> str | None:
 
 
 def checkpoint_meta(cfg: DictConfig) -> dict:
-    """What a checkpoint must carry to be used without the training config (plain dict)."""
+    """What a checkpoint must carry to be used without the training config (plain dict).
+    The model and schema come from the config; `n_points` and `train_points` are filled
+    in by the LightningModule from the data module, which read the scans."""
     plain = lambda node: OmegaConf.to_container(node, resolve=True) if node is not None else None
     return {
         "semkp_version": __import__("semkp").__version__,
         "backbone": plain(cfg.backbone),
         "keypoints": plain(cfg.keypoints),
         "target": plain(cfg.target),
-        "n_points": int(OmegaConf.select(cfg, "data.source.generator.n_points", default=0) or 0) or None,
-        "train_points": OmegaConf.select(cfg, "data.train_points", default=None),
+        "n_points": None,
+        "train_points": None,
     }
 
 
@@ -153,8 +149,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
     datamodule = instantiate(cfg.data, _partial_=True)(precompute=net.make_precompute())
     model = instantiate(cfg.model, _partial_=True)(net=net, meta=meta)
     model.freeze_parts(frozen)
-    callbacks = _instantiate_dict(cfg.get("callbacks"))
-    loggers = _instantiate_dict(cfg.get("logger"))
+    callbacks = instantiate_named(cfg.get("callbacks"))
+    loggers = instantiate_named(cfg.get("logger"))
     status = "failed"
     try:
         extra = {} if "plugins" in cfg.trainer else {"plugins": [AtomicCheckpointIO()]}
@@ -175,7 +171,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
         if cfg.get("test", True):
-            best = getattr(trainer.checkpoint_callback, "best_model_path", "") if trainer.checkpoint_callback else ""
+            best = getattr(find_callback(trainer, BEST_CHECKPOINT), "best_model_path", "")
             if not best or cfg.trainer.get("fast_dev_run"):
                 best = None  # fast_dev_run saves no checkpoint: test the weights in memory
             trainer.test(model, datamodule=datamodule, ckpt_path=best)

@@ -21,6 +21,8 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+import semkp  # noqa: F401  (registers the resolvers the configs use)
+
 REPO = Path(__file__).resolve().parent.parent
 SNAPSHOT = REPO / "tests" / "data" / "composed_configs.json"
 

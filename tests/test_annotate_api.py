@@ -27,7 +27,8 @@ from semkp.annotate.predictions import (FilePredictions, ModelPredictions, quant
 from semkp.annotate.server import AnnotateServer, serve_in_thread
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
-from semkp.predict import load_model, predict_path, predict_scan
+from semkp.inference import load_model
+from semkp.predict import predict_path, predict_scan
 from semkp.scan import CATTLE
 from test_predict import make_tiny_checkpoint  # noqa: F401  (the shared session checkpoint)
 

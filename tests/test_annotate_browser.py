@@ -78,7 +78,7 @@ def page_on(tiny, big_scan, tmp_path):
     for sub in (io.CLOUDS, io.ANNOTATIONS):
         for f in (big_scan / sub).iterdir():
             shutil.copy(f, root / sub / f.name)
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     folder = ScanFolder(root, CATTLE, ModelPredictions(load_model(tiny["ckpt"]), root / io.CLOUDS))
     errors: list[str] = []
     with serving(folder) as base, sync_playwright() as pw, \

@@ -302,9 +302,9 @@ def test_aug_configs_share_one_shape(name):
     from omegaconf import OmegaConf
     cfg = OmegaConf.to_container(cfg)
     assert set(cfg) == set(A.PARTS)
-    assert A.check_config(cfg) == {k: {**A.DEFAULTS[k], **cfg[k]} for k in A.PARTS}
+    assert A.check_config(cfg) == {k: {**A.defaults()[k], **cfg[k]} for k in A.PARTS}
     for part, node in cfg.items():
-        assert set(node) == set(A.DEFAULTS[part])
+        assert set(node) == set(A.defaults()[part])
         assert node["enabled"] == (name == "all" or name == part)
     # the yaml holds the paper's values
     assert cfg["calibration"]["rotation_sigma"] == 0.03 and cfg["dropout"]["keep_prob"] == 0.95

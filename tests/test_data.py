@@ -12,6 +12,7 @@ from semkp import data as D
 from semkp import io
 from semkp.augment import compute_targets
 from semkp.errors import SemkpError
+from semkp.scan import CATTLE
 from semkp.scan import Scan
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -47,10 +48,14 @@ def root(tmp_path):
     return tmp_path
 
 
+CATTLE_CFG = {"names": list(CATTLE.names), "flip_permutation": list(CATTLE.flip_permutation)}
+
+
 def make_dm(root, **kw) -> D.KeypointDataModule:
     args = dict(source={"kind": "folder", "root": str(root), "train": "train", "test": "test"},
                 split={"n_train": None, "val_fraction": 0.2, "seed": 0}, aug=ALL, target=REF,
-                batch_size=3, train_points=64, num_workers=0, seed=7)
+                keypoints=CATTLE_CFG, batch_size=3, eval_batch_size=None, train_points=64,
+                num_workers=0, seed=7, pin_memory=False, test_curve=0)
     args.update(kw)
     return D.KeypointDataModule(**args)
 

@@ -76,6 +76,10 @@ def test_evaluate_matches_training_test_metrics_and_writes_its_outputs(tiny, tmp
         assert math.isclose(res["per_keypoint"][name]["rmse_cm"], m[f"test/kp_rmse/{name}"],
                             rel_tol=1e-4)
     assert set(res["extraction"]) == {"argmax", "refined"}
+    # one evaluation path: training's test scores both extractions as evaluate does
+    for method, prefix in (("argmax", "test"), ("refined", "test/refined")):
+        assert math.isclose(res["extraction"][method]["rmse_cm"], m[f"{prefix}/kp_rmse"], rel_tol=1e-4)
+        assert math.isclose(res["extraction"][method]["pck10"], m[f"{prefix}/pck10"], rel_tol=1e-4)
     files = {p.name for p in tmp_path.iterdir()}
     assert {"metrics.json", "metrics.md", "per_scan.csv", "error_vs_confidence.png"} <= files
     assert len([f for f in files if f.startswith("best_")]) == 2

@@ -316,7 +316,7 @@ def test_augment_random_scans_and_configs(scan, cfg, seed, form, extras):
 def predictor(tmp_path_factory):
     import importlib
     import sys
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     # the module pytest collected (rootdir/tests on sys.path) holds the session's checkpoint
     mod = sys.modules.get("test_predict") or importlib.import_module("tests.test_predict")
     tiny = mod.make_tiny_checkpoint(tmp_path_factory)

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from semkp import io
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
-from semkp.predict import load_model
+from semkp.inference import load_model
 from semkp.train import build_network, train
 from tests.test_predict import TINY_TRAIN, make_tiny_checkpoint
 

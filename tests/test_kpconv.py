@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from semkp.models import build_backbone
 from semkp.models import kpconv_ops as ops
 from semkp.models.kpconv import KPConv, KPConvNet, _Aggregate, _MaxPool, _Neighbourhood
 from semkp.shapes import ellipsoid_cloud
@@ -22,7 +23,7 @@ def small_net(**kw) -> KPConvNet:
     args = dict(first_features=16, num_levels=3, blocks=(1, 1, 1), first_grid=0.02,
                 max_neighbors=(16, 20, 24), out_channels=6)
     args.update(kw)
-    return KPConvNet(**args)
+    return build_backbone("kpconv", "paper", **args)
 
 
 # --------------------------------------------------------------------------- grid
@@ -97,7 +98,7 @@ def test_nearest_neighbor_matches_brute_force_per_cloud():
 
 def test_precompute_pyramid_is_consistent_and_never_crosses_clouds():
     pts = np.stack([ellipsoid_cloud(600, (0.3, 0.1, 0.2), seed=s) for s in range(3)])
-    pre = ops.KPConvPrecompute(first_grid=0.02, num_levels=3, max_neighbors=(12, 16, 20))
+    pre = ops.KPConvNeighbourhoods(first_grid=0.02, num_levels=3, max_neighbors=(12, 16, 20))
     out = pickle.loads(pickle.dumps(pre))(pts)  # picklable for DataLoader workers
     flat = pts.reshape(-1, 3).astype(np.float64)
     fb = np.repeat(np.arange(3), 600)
@@ -130,7 +131,7 @@ def test_calibrated_caps_cover_the_quantile():
     clouds = [ellipsoid_cloud(800, (0.3, 0.1, 0.2), seed=s) for s in range(2)]
     caps = ops.calibrate_max_neighbors(clouds, first_grid=0.02, num_levels=3, quantile=0.9)
     assert len(caps) == 3 and all(k >= 1 for k in caps)
-    full = ops.KPConvPrecompute(0.02, 3, 2.5, 128)(clouds[0][None])
+    full = ops.KPConvNeighbourhoods(0.02, 3, 2.5, 128)(clouds[0][None])
     for l, k in enumerate(caps):
         nb = full[f"neighbors_{l}"].numpy()
         assert np.mean((nb < len(nb)).sum(1) <= k) >= 0.85  # most neighbourhoods uncut
@@ -157,7 +158,7 @@ def test_kernel_points_fit_is_centred_inside_the_ball_and_deterministic(tmp_path
 
 # --------------------------------------------------------------------------- autograd
 def test_custom_autograd_functions_pass_gradcheck(monkeypatch):
-    monkeypatch.setattr("semkp.models.kpconv._CHUNK", 40)  # force several chunks
+    monkeypatch.setattr("semkp.models.kpconv_conv._CHUNK", 40)  # force several chunks
     g = torch.Generator().manual_seed(0)
     x = torch.randn(7, 3, dtype=torch.float64, generator=g, requires_grad=True)
     w = torch.rand(5, 4, 6, dtype=torch.float64, generator=g, requires_grad=True)
@@ -284,7 +285,7 @@ def _rbf_scan(n: int, seed: int = 0):
 def test_overfits_one_scan_to_under_2cm():
     torch.manual_seed(0)
     pts, kp_idx, target = _rbf_scan(1536)
-    net = KPConvNet(first_features=32, num_levels=4, blocks=(1, 1, 1, 1), first_grid=0.01,
+    net = build_backbone("kpconv", "paper", first_features=32, num_levels=4, blocks=(1, 1, 1, 1), first_grid=0.01,
                     max_neighbors=(20, 25, 30, 30))
     p = torch.from_numpy(pts)[None]
     t = torch.from_numpy(target)[None]
@@ -318,10 +319,12 @@ def test_module_adds_the_deformable_regularizer_to_the_training_loss():
     batch = {"points": pts, "target": torch.rand(2, 256, 6), "nbrs": None, "name": ["a", "b"]}
     for deformable in (False, True):
         torch.manual_seed(0)
-        net = KPConvNet(out_channels=6, first_features=8, first_grid=0.03, num_levels=3,
+        net = build_backbone("kpconv", "paper", out_channels=6, first_features=8, first_grid=0.03, num_levels=3,
                         blocks=[1, 1, 1], max_neighbors=[16, 16, 16], deformable=deformable,
                         deform_from_level=0)
-        module = KeypointModule(net, partial(torch.optim.SGD, lr=0.01), keypoint_names="abcdef")
+        module = KeypointModule(net, partial(torch.optim.SGD, lr=0.01), scheduler=None,
+                                keypoint_names="abcdef", image_every_n_epochs=0, pck_cm=[5.0, 10.0],
+                                log_cloud=False, scheduler_interval="epoch", refine_radius=0.03)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # self.log outside a Trainer
             total = module.training_step(batch, 0)

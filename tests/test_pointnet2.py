@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from semkp.models import PointNet2
+from semkp.models import build_backbone
 from semkp.models import sampling
 
 # A model small enough for tiny clouds: 4 levels down to 4 points, a quarter of the width.
@@ -129,7 +129,7 @@ def test_gather_per_cloud():
 ], ids=["ssg", "identity-xyz", "msg"])
 def test_shapes_range_and_gradients(kw):
     torch.manual_seed(0)
-    model = PointNet2(out_channels=6, **{**TINY, **kw})
+    model = build_backbone("pointnet2", "paper", out_channels=6, **{**TINY, **kw})
     pts = torch.from_numpy(np.stack([cloud(200, 0), cloud(200, 1)]))
     out = model(pts)
     assert out.shape == (2, 200, 6) and out.dtype == torch.float32
@@ -142,14 +142,14 @@ def test_shapes_range_and_gradients(kw):
 
 
 def test_width_scales_parameters():
-    small = sum(p.numel() for p in PointNet2(width=0.5).parameters())
-    full = sum(p.numel() for p in PointNet2().parameters())
+    small = sum(p.numel() for p in build_backbone("pointnet2", "paper", width=0.5).parameters())
+    full = sum(p.numel() for p in build_backbone("pointnet2", "paper").parameters())
     assert 3.5 < full / small < 4.5  # widths halve, so weight matrices shrink ~4x
 
 
 def test_precompute_matches_forward_search_and_pickles():
     torch.manual_seed(0)
-    model = PointNet2(**TINY).eval()
+    model = build_backbone("pointnet2", "paper", **TINY).eval()
     pts_np = np.stack([cloud(150, 2), cloud(150, 3)])
     pre = pickle.loads(pickle.dumps(model.make_precompute()))  # what DataLoader workers receive
     nbrs = pre(pts_np)
@@ -165,7 +165,7 @@ def test_precompute_matches_forward_search_and_pickles():
 def test_torch_search_matches_cpu_search():
     # Below 1024 points the CPU path runs exact FPS, so both paths pick the same points.
     torch.manual_seed(0)
-    model = PointNet2(**TINY).eval()
+    model = build_backbone("pointnet2", "paper", **TINY).eval()
     pts = torch.from_numpy(np.stack([cloud(150, 4), cloud(150, 5)]))
     cpu, dev = model.make_precompute()(pts.numpy()), model.make_precompute().torch(pts)
     assert cpu.keys() == dev.keys()
@@ -182,7 +182,7 @@ def test_torch_search_matches_cpu_search():
 
 
 def test_mismatched_neighbourhoods_are_refused():
-    model = PointNet2(**TINY)
+    model = build_backbone("pointnet2", "paper", **TINY)
     nbrs = model.make_precompute()(np.stack([cloud(150, 0)]))
     with pytest.raises(ValueError, match="neighbourhoods are for"):
         model(torch.from_numpy(np.stack([cloud(120, 0)])), nbrs)
@@ -190,9 +190,9 @@ def test_mismatched_neighbourhoods_are_refused():
 
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="one entry per level"):
-        PointNet2(npoint=(64, 16), radius=(0.1,))
+        build_backbone("pointnet2", "paper", npoint=(64, 16), radius=(0.1,))
     with pytest.raises(ValueError, match="activation"):
-        PointNet2(activation="tanh")
+        build_backbone("pointnet2", "paper", activation="tanh")
 
 
 @pytest.mark.slow
@@ -209,7 +209,7 @@ def test_overfits_one_scan():
     d = np.linalg.norm(p[:, None] - p[kp_index][None], axis=-1)  # (n, 6) m
     # 10 cm wide peaks: the nearest neighbour of a keypoint (~2 cm) still scores 4 % lower
     target = torch.from_numpy(np.exp(-(d / 0.1) ** 2).astype(np.float32))[None]
-    model = PointNet2(out_channels=6, npoint=(256, 64, 16, 8), radius=(0.1, 0.2, 0.4, 0.8),
+    model = build_backbone("pointnet2", "paper", out_channels=6, npoint=(256, 64, 16, 8), radius=(0.1, 0.2, 0.4, 0.8),
                       nsample=(16, 16, 16, 8), width=0.5, dropout=0.0)
     pts = torch.from_numpy(p)[None]
     nbrs = model.make_precompute()(p[None])

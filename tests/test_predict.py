@@ -18,7 +18,8 @@ from semkp import io
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
 from semkp.keypoints import confidence, extract_keypoints, refined_keypoints
-from semkp.predict import load_model, main, predict_path, read_points
+from semkp.inference import load_model
+from semkp.predict import main, predict_path, read_points
 from semkp.scan import CATTLE
 from tests.conftest import TINY_DATA, TINY_PN2
 

@@ -25,7 +25,7 @@ import semkp.pretrained as pretrained
 from semkp import io
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
-from semkp.predict import load_model
+from semkp.inference import load_model
 from semkp.pretrained.export import export, main as export_main
 from tests.test_predict import make_tiny_checkpoint
 
@@ -183,6 +183,7 @@ def test_the_bundled_model_ships_in_the_wheel_and_loads_from_the_installed_packa
     src = tmp_path / "src"
     shutil.copytree(REPO / "semkp", src / "semkp",
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "model.pt", "provenance.json"))
+    shutil.copytree(REPO / "conf", src / "conf")  # ships as semkp/conf (pyproject.toml)
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(REPO / name, src / name)
     shutil.copy(bundle["weights"], src / "semkp" / "pretrained" / "model.pt")
@@ -195,15 +196,19 @@ def test_the_bundled_model_ships_in_the_wheel_and_loads_from_the_installed_packa
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
         assert {"semkp/pretrained/model.pt", "semkp/pretrained/provenance.json",
-                "semkp/pretrained/__init__.py", "semkp/pretrained/export.py"} <= names
+                "semkp/pretrained/__init__.py", "semkp/pretrained/export.py",
+                "semkp/conf/train.yaml", "semkp/conf/keypoints/cattle.yaml",
+                "semkp/conf/experiment/table_rmse_cell/all_50.yaml"} <= names
         z.extractall(tmp_path / "site")
-    code = ("import semkp.pretrained as p, semkp.predict as q; m = q.load_model('pretrained'); "
-            "print(p.__file__); print(m.path); print(m.schema.m)")
+    code = ("import semkp.pretrained as p, semkp.inference as q, semkp.cli as c; "
+            "m = q.load_model('pretrained'); print(p.__file__); print(m.path); print(m.schema.m); "
+            "print(c.CONF_DIR)")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
                        timeout=120, env={**os.environ, "PYTHONPATH": str(tmp_path / "site"),
                                          "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-2000:]
-    module, weights, m = r.stdout.split()
+    module, weights, m, conf = r.stdout.split()
+    assert Path(conf) == tmp_path / "site" / "semkp" / "conf"
     assert Path(module) == tmp_path / "site" / "semkp" / "pretrained" / "__init__.py"
     assert Path(weights) == tmp_path / "site" / "semkp" / "pretrained" / "model.pt"
     assert m == "6"

@@ -237,7 +237,7 @@ def test_non_finite_loss_stops_with_a_clear_error_and_a_last_good_checkpoint(
     good = torch.load(tmp_path / "checkpoints" / "last_good.ckpt", weights_only=False)
     assert good["global_step"] == 2
     assert all(torch.isfinite(v).all() for v in good["state_dict"].values() if v.is_floating_point())
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     load_model(tmp_path / "checkpoints" / "last_good.ckpt")  # usable for inference
 
 

@@ -21,7 +21,8 @@ from omegaconf import OmegaConf
 
 from semkp import io
 from semkp.cli import CONF_DIR
-from semkp.predict import load_model, predict_path
+from semkp.inference import load_model
+from semkp.predict import predict_path
 from semkp.robustness import Record, cli_arguments, main, summarize
 from semkp.scan import CATTLE
 from semkp.tta import predict_views

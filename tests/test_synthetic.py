@@ -53,7 +53,7 @@ def common(cohort, key):
     return np.array([st.common[key] for st in cohort[3]])
 
 
-# ------------------------------------------------------------------ realism (RIG.md)
+# ------------------------------------------------------------------ realism (docs/RIG.md)
 def test_scan_shape(cohort):
     g, _, scans, _ = cohort
     for s in scans:
@@ -76,7 +76,7 @@ def test_camera_ids_are_the_real_rigs(cohort):
 
 def test_camera_shares(cohort):
     top, upper, lower = (common(cohort, k) for k in ("top_share", "upper_share", "lower_share"))
-    # RIG.md: the top camera ~1.7 %, upper side cameras 900..1200 of 20000, lower 1200..1600
+    # docs/RIG.md: the top camera ~1.7 %, upper side cameras 900..1200 of 20000, lower 1200..1600
     assert (top >= 0.008).all() and (top <= 0.03).all(), top
     assert 0.035 <= upper.mean() <= 0.07 and 0.05 <= lower.mean() <= 0.09, (upper, lower)
     assert lower.mean() > upper.mean()
@@ -125,7 +125,7 @@ def test_nothing_outside_the_crop_box(cohort):
 
 def test_bounding_box(cohort):
     ext = np.stack([st.common["extent"] for st in cohort[3]])
-    # RIG.md's real scan: 0.79 x 1.68 x 1.35 m, with its lower legs and head out of view
+    # docs/RIG.md's real scan: 0.79 x 1.68 x 1.35 m, with its lower legs and head out of view
     lo, hi = np.array([0.55, 1.3, 0.8]), np.array([1.0, 1.8, 1.4])
     assert (ext >= lo).all() and (ext <= hi).all(), ext
 
@@ -139,7 +139,7 @@ def test_frame_of_rig(cohort):
         centre = 0.5 * (s.points[:, 0].min() + s.points[:, 0].max())
         assert abs(centre - xc) < 0.1            # race centre line at x 0.85
         assert s.points[:, 2].max() < 0.6 and s.points[:, 2].min() > g.rig.floor_z
-        assert np.mean(s.points[:, 2] < -0.75) < 0.01   # RIG.md: 0.1 % below z -0.75
+        assert np.mean(s.points[:, 2] < -0.75) < 0.01   # docs/RIG.md: 0.1 % below z -0.75
 
 
 def test_nearest_neighbour_spacing(cohort):

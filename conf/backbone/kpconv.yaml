@@ -2,10 +2,10 @@
 # Widths double per level from first_features; grids double from first_grid (metres).
 _target_: semkp.models.kpconv.KPConvNet
 out_channels: 6
-first_features: 64          # KPConv's 128 costs ~4x the compute (benchmarks/bench_kpconv.py)
+first_features: 32          # CPU size (make train); preset=paper: 64 (KPConv's 128 costs ~4x that)
 num_levels: 5
 blocks: [1, 2, 2, 2, 1]     # bottlenecks per level after its first block (KPConv's KPFCNN)
-first_grid: 0.02            # 2 cm: 20000-point cattle scans are ~7 mm apart
+first_grid: 0.03            # 3 cm (preset=paper: 2 cm; 20000-point cattle scans are ~7 mm apart)
 conv_radius: 2.5            # neighbourhood radius, in cells of the level
 kp_extent: 1.2              # kernel point influence, in cells
 num_kernel_points: 15

@@ -64,11 +64,10 @@ optim:
 # study does not use: it sets the paper's preset, whose network is not the bundled one's)
 seed: 1
 seeds: 1
-seed_lists: {"1": "1", "2": "1,2", "3": "1,2,3", "5": "1,2,3,4,5", "10": "1,2,3,4,5,6,7,8,9,10"}
 
 hydra:
   mode: MULTIRUN
   sweeper:
     params:
       finetune_cell: zero_shot,scratch_5,scratch_10,scratch_25,scratch_50,finetune_5,finetune_10,finetune_25,finetune_50
-      seed: ${oc.select:seed_lists.${seeds},seeds_must_be_1_2_3_5_or_10}
+      seed: ${seed_list:${seeds}}

@@ -1,6 +1,7 @@
 # @package _global_
 # The paper's setting (GPU machines): every point, batch 1, SGD lr 0.01 momentum 0.9,
-# full-size backbones; pick the epochs with trainer.max_epochs (50 or 150).
+# full-size backbones (conf/preset_backbone/paper_<backbone>.yaml); pick the epochs with
+# trainer.max_epochs (50 or 150).
 defaults:
   - override /optim: sgd
 data:

@@ -1,4 +1,4 @@
 # @package backbone
-# KPConv for the CPU preset: a 3 cm first grid and 32 first-layer features.
-first_features: 32
-first_grid: 0.03
+# KPConv for preset=cpu: conf/backbone/kpconv.yaml as it is (its sizes are the CPU ones:
+# a 3 cm first grid, 32 first-layer features). An explicit file, so a backbone without
+# one fails at compose time.

@@ -51,7 +51,7 @@ def build_folder(cfg):
     schema = KeypointSchema.from_config(cfg.keypoints)
     predictions, meta = None, None
     if cfg.get("ckpt") not in (None, ""):
-        from semkp.predict import load_model
+        from semkp.inference import load_model
         predictor = load_model(resolve_checkpoint(cfg.ckpt), cfg.device)
         if predictor.schema.names != schema.names:
             raise SemkpError(f"the checkpoint's keypoints {list(predictor.schema.names)} are "

@@ -32,8 +32,8 @@ HEAT_CACHE = 32
 def resolve_checkpoint(ckpt: str | Path) -> Path:
     """ckpt=PATH as a Path; ckpt=pretrained: the model bundled with semkp
     (`semkp.pretrained.path()`), or SemkpError when this installation has none. The
-    project's one resolution of the name, semkp.predict.resolve_checkpoint."""
-    from semkp.predict import resolve_checkpoint as resolve
+    project's one resolution of the name, semkp.inference.resolve_checkpoint."""
+    from semkp.inference import resolve_checkpoint as resolve
     return resolve(ckpt)
 
 
@@ -44,7 +44,7 @@ def quantize_heat(heat: np.ndarray) -> np.ndarray:
 
 
 class ModelPredictions:
-    """A loaded semkp.predict.Predictor over the folder's scans (see the module docstring)."""
+    """A loaded semkp.inference.Predictor over the folder's scans (see the module docstring)."""
 
     def __init__(self, predictor, clouds: str | Path, method: str = "refined",
                  radius: float = 0.03, seed: int = 0):
@@ -91,8 +91,8 @@ class ModelPredictions:
         from semkp.predict import predict_scan
         with self._model:
             try:
-                p = predict_scan(self.predictor, path, self.method, self.radius, self.seed,
-                                 full_cloud=True)  # heat for every point of the cloud
+                p = predict_scan(self.predictor, path, method=self.method, radius=self.radius,
+                                 seed=self.seed, full_cloud=True, tta=1)  # heat for every point
                 r = {"key": key, "keypoints": p.keypoints.astype(np.float64),
                      "confidence": p.confidence.astype(np.float64), "error": None,
                      "source": "model"}

@@ -9,7 +9,7 @@ never inside the network's autograd graph:
   network appends a zero feature / far-away point there).
 - `nearest_neighbor`: index of the closest support (nearest upsampling).
 - `kernel_points`: KPConv's kernel disposition fitted by repulsion, cached.
-- `KPConvPrecompute`: the whole pyramid for a batch, `f(points (B, n, 3)) -> dict`.
+- `KPConvNeighbourhoods`: the whole pyramid for a batch, `f(points (B, n, 3)) -> dict`.
 
 Batches are *packed*: the B clouds of a level are stacked into one (N_l, 3) array, cloud
 by cloud, with `batch (N_l,)` giving each point's cloud. Radius search keeps clouds apart
@@ -36,7 +36,7 @@ __all__ = [
     "kernel_points",
     "fit_kernel_points",
     "random_rotation",
-    "KPConvPrecompute",
+    "KPConvNeighbourhoods",
     "calibrate_max_neighbors",
 ]
 
@@ -322,7 +322,7 @@ def _as_list(value, n: int, name: str) -> list:
 
 
 @dataclass(frozen=True)
-class KPConvPrecompute:
+class KPConvNeighbourhoods:
     """Picklable `f(points (B, n, 3) float32) -> dict[str, Tensor]` for collate workers.
 
     Levels l = 0..L-1 have grid side `first_grid * 2**l` (metres) and conv radius
@@ -425,7 +425,7 @@ def calibrate_max_neighbors(
     are clipped (a cap that high would mean the grid is too fine for the radius).
     Returns one int per level, for `max_neighbors`.
     """
-    pre = KPConvPrecompute(first_grid, num_levels, conv_radius, ceiling)
+    pre = KPConvNeighbourhoods(first_grid, num_levels, conv_radius, ceiling)
     counts: list[list[np.ndarray]] = [[] for _ in range(num_levels)]
     for cloud in clouds:  # a loop over scans (sizes may differ), not points
         out = pre(np.asarray(cloud, dtype=np.float32)[None])

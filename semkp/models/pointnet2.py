@@ -241,24 +241,28 @@ class PointNet2(nn.Module):
             fpsample/scipy code, the default on every device) or "torch" (on the points'
             device).
         workers: KD-tree query threads for the CPU path (1 suits DataLoader workers).
+
+    Every argument is required: the values are conf/backbone/pointnet2.yaml's (with a
+    preset's sizes); `semkp.models.build_backbone("pointnet2", **overrides)` reads them.
     """
 
     def __init__(
         self,
-        out_channels: int = 6,
-        npoint: Sequence[int] = (2048, 512, 128, 32),
-        radius: Sequence = (0.07, 0.14, 0.28, 0.56),
-        nsample: Sequence = (32, 32, 32, 32),
-        sa_mlps: Sequence = ((32, 32, 64), (64, 64, 128), (128, 128, 256), (256, 256, 512)),
-        fp_mlps: Sequence = ((256, 256), (256, 256), (256, 128), (128, 128, 128)),
-        head: Sequence[int] = (128,),
-        dropout: float = 0.5,
-        width: float = 1.0,
-        activation: str | None = "sigmoid",
-        xyz_features: bool = False,
-        fps: str = "auto",
-        search: str = "cpu",
-        workers: int = 1,
+        *,
+        out_channels: int,
+        npoint: Sequence[int],
+        radius: Sequence,
+        nsample: Sequence,
+        sa_mlps: Sequence,
+        fp_mlps: Sequence,
+        head: Sequence[int],
+        dropout: float,
+        width: float,
+        activation: str | None,
+        xyz_features: bool,
+        fps: str,
+        search: str,
+        workers: int,
     ):
         super().__init__()
         levels = len(npoint)
@@ -303,6 +307,11 @@ class PointNet2(nn.Module):
 
     # -- what fine-tuning needs to know (semkp.finetune: init_from=, freeze=)
     #: Constructor arguments that change no weight and not what the weights compute
+    def min_points(self, n_points: int) -> int:
+        """Fewest input points this network takes: its first sampling level (FPS picks
+        npoint[0] centres from the input). n_points, the training scans' size, is unused."""
+        return int(self.neighbourhoods.npoint[0])
+
     #: (training regularisation and how neighbourhoods are searched): a checkpoint's
     #: weights may go into a network that differs from theirs only in these.
     WEIGHT_NEUTRAL_ARGS = ("out_channels", "dropout", "fps", "search", "workers")

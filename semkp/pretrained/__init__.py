@@ -15,7 +15,7 @@ The bundle format (`torch.load(path, weights_only=True)` reads it, nothing in it
      "meta": {...}}                  # semkp.train.checkpoint_meta: backbone config, keypoint
                                      # schema, target form, n_points (plain values)
 
-`semkp.predict.read_checkpoint` reads it as well as a Lightning checkpoint of
+`semkp.inference.read_checkpoint` reads it as well as a Lightning checkpoint of
 semkp.train, so every command that takes `ckpt=` (and `init_from=`) takes this file,
 or its name `pretrained` (`resolve`). `python -m semkp.pretrained.export run=RUN_DIR`
 writes both files from a finished training run.

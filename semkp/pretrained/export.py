@@ -20,7 +20,7 @@ Writes to `out` (default: this package folder, semkp/pretrained/):
                       test reproduces
 
 Both files are written to temp names and renamed only when both are complete and the
-weights have been loaded back through semkp.predict.load_model; bad input is one line
+weights have been loaded back through semkp.inference.load_model; bad input is one line
 naming the file and the problem (exit status 1).
 """
 from __future__ import annotations
@@ -130,7 +130,7 @@ def data_provenance(config: dict, run_dir: Path) -> dict:
 # ----------------------------------------------------------------------------- the file
 def bundle_bytes(ckpt_path: Path) -> tuple[bytes, dict]:
     """(the bundle file's bytes, its meta) from a checkpoint of semkp.train."""
-    from semkp.predict import read_checkpoint
+    from semkp.inference import read_checkpoint
     ckpt = read_checkpoint(ckpt_path)
     meta = dict(ckpt["hyper_parameters"]["meta"])
     weights = {k[len("net."):]: v.detach().to("cpu") for k, v in ckpt["state_dict"].items()
@@ -156,7 +156,7 @@ def tiny_metrics(weights: Path, cache_dir: str | Path | None = None, log=print) 
     """The model's metrics on the tiny synthetic preset's test cohort (semkp.evaluate's
     numbers; the slow test reproduces them through `semkp.evaluate ckpt=pretrained`)."""
     from semkp.evaluate import _scans_from_folder, evaluate_dataset
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     from semkp.synthetic import ensure_synthetic, load_preset
     g = load_preset(TINY_PRESET)
     root = ensure_synthetic(g, cache_dir, progress=False, log=log)
@@ -175,7 +175,7 @@ def export(run_dir: str | Path, ckpt: str | Path | None = None, out_dir: str | P
            tiny: bool = True, cache_dir: str | Path | None = None, log=print) -> dict:
     """Write model.pt and provenance.json (module docstring) to `out_dir`; returns the
     provenance. SemkpError on bad input, and then nothing is written."""
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     from semkp.provenance import code_version
     run_dir = Path(run_dir).expanduser().resolve()
     if not run_dir.is_dir():

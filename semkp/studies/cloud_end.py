@@ -71,7 +71,7 @@ def leg_errors_cm(predictor, scan, legs: np.ndarray) -> dict:
     import torch
 
     from semkp.keypoints import METHODS, extract_keypoints
-    from semkp.predict import input_rows
+    from semkp.inference import input_rows
     rows = input_rows(len(scan.points), scan.name, predictor.n_points, predictor.min_points)
     x = torch.from_numpy(np.ascontiguousarray(scan.points[rows], np.float32))[None]
     with torch.inference_mode():
@@ -91,7 +91,7 @@ def _rmse(errs: list[np.ndarray], idx) -> float:
 
 def run(ckpts: list[str], n: int, out: Path) -> dict:
     from semkp.faults import add_strays, cut_below, leg_indices
-    from semkp.predict import load_model
+    from semkp.inference import load_model
     from semkp.scan_stats import leg_top_height, KeypointRoles
     from semkp.scan import CATTLE
     from semkp.synthetic import load_preset

@@ -21,10 +21,13 @@ import trimesh
 from scipy.interpolate import PchipInterpolator
 
 from semkp.synthetic.loft import path_frames, resample_polyline, tube
-from semkp.synthetic.params import LEG_FRONT, LEG_SIDE, AnimalParams
+from semkp.scan import CATTLE as SCHEMA  # the keypoints the synthetic animal is annotated with
+from semkp.synthetic.params import LEG_FRONT, LEG_SIDE, LEGS, AnimalParams
 
 TRUNK_STATIONS, TRUNK_AROUND, TRUNK_EXPONENT = 48, 48, 2.6
 LIMB_STATIONS, LIMB_AROUND = 20, 16
+#: Which leg of AnimalParams (0..3: LEG_SIDE / LEG_FRONT order) each leg-top keypoint tops.
+LEG_OF_KEYPOINT = {f"{leg}_leg": i for i, leg in enumerate(LEGS)}
 NECK_BASE_ELEVATION = 35.0   # degrees above horizontal at neck_pitch 0
 HEAD_DROP = 85.0             # head axis below the neck axis, degrees
 
@@ -211,13 +214,15 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
     CATTLE order: leg tops by horizontal rays from outside at the anatomical target
     (elbow / stifle on the belly line), hip and neck by vertical rays from above."""
     k = _landmarks(p)
-    o, d = np.zeros((6, 3)), np.zeros((6, 3))
-    for kp, leg in ((0, 0), (1, 1), (4, 2), (5, 3)):
+    m, at = SCHEMA.m, SCHEMA.names.index
+    o, d = np.zeros((m, 3)), np.zeros((m, 3))
+    for name, leg in LEG_OF_KEYPOINT.items():
+        kp = at(name)
         target = leg_knots(p, leg)[2]
         side = LEG_SIDE[leg]
         o[kp] = (side * 2.0, target[1], target[2])
         d[kp] = (-side, 0.0, 0.0)
-    o[2] = (0.0, k["yh"] + 0.10, 3.0)
+    o[at("hip")] = (0.0, k["yh"] + 0.10, 3.0)
     # Neck: straight down onto the crest point NECK_KEYPOINT_ARC along the neck (the
     # crest vertex of that section; the trunk's top if it still covers the crest).
     c0, axis, _, up = neck_axis(p)
@@ -226,8 +231,8 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
                             [NECK_SECTIONS[0][1] * p.neck_diameter,
                              NECK_SECTIONS[1][1] * p.neck_diameter])
     crest = c0 + NECK_KEYPOINT_ARC * axis + half_height * up
-    o[3] = (crest[0], crest[1], 3.0)
-    d[2] = d[3] = (0.0, 0.0, -1.0)
+    o[at("neck")] = (crest[0], crest[1], 3.0)
+    d[at("hip")] = d[at("neck")] = (0.0, 0.0, -1.0)
     return o, d
 
 
@@ -256,7 +261,7 @@ def first_hits(mesh: trimesh.Trimesh, origins: np.ndarray, dirs: np.ndarray) -> 
     return out
 
 
-KEYPOINT_MIRROR = (5, 4, 2, 3, 1, 0)  # semkp.scan.CATTLE.flip_permutation
+KEYPOINT_MIRROR = SCHEMA.flip_permutation
 
 
 def build_body(p: AnimalParams) -> Body:

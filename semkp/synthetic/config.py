@@ -182,7 +182,7 @@ def _jsonable(x):
     return x
 
 
-def _plain(cfg: Any) -> Any:
+def _as_containers(cfg: Any) -> Any:
     """A Hydra/OmegaConf node or mapping -> plain dicts and lists."""
     try:
         from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -248,7 +248,7 @@ def parse_config(cfg: Any) -> GeneratorConfig:
     Raises SemkpError naming the key on unknown/missing keys, bad types or values."""
     if isinstance(cfg, GeneratorConfig):
         return cfg
-    m = _plain(cfg)
+    m = _as_containers(cfg)
     if not isinstance(m, Mapping):
         raise SemkpError(f"synthetic config: expected a mapping, got {type(m).__name__}")
     top = {"version", "seed", "n_points", "cohorts", "animal", "posture", "rig", "cameras",

@@ -9,25 +9,6 @@ from scipy.spatial import cKDTree
 from semkp.errors import SemkpError
 
 
-def radius_outlier_mask(points: np.ndarray, radius: float, min_neighbors: int) -> np.ndarray:
-    """(n,) bool: points with at least `min_neighbors` other points within `radius` (m).
-    Computed as 'the min_neighbors-th neighbour is within radius' (one k-NN query)."""
-    if min_neighbors <= 0 or len(points) == 0:
-        return np.ones(len(points), bool)
-    d, _ = cKDTree(points).query(points, k=min_neighbors + 1, distance_upper_bound=radius)
-    return np.isfinite(d[:, -1])
-
-
-def statistical_outlier_mask(points: np.ndarray, k: int, std_ratio: float) -> np.ndarray:
-    """(n,) bool: points whose mean distance to their k nearest neighbours is at most
-    mean + std_ratio * std of that statistic over the cloud."""
-    if len(points) <= k:
-        return np.ones(len(points), bool)
-    d, _ = cKDTree(points).query(points, k=k + 1)
-    m = d[:, 1:].mean(axis=1)
-    return m <= m.mean() + std_ratio * m.std()
-
-
 def random_subset(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
     """Sorted indices of k of n items without replacement (all of them if k >= n)."""
     if k >= n:

@@ -195,7 +195,7 @@ def generate_cohort(g: GeneratorConfig, root: str | Path, cohort: str, count: in
     if preprocess and count:
         from semkp.preprocess import preprocess_folder
         pp = g.preprocess
-        summary = preprocess_folder(folder, m=len(KEYPOINT_MIRROR),
+        summary = preprocess_folder(folder, m=len(KEYPOINT_MIRROR),  # the schema's m (body.SCHEMA)
                                     n_points=g.n_points, seed=g.seed,
                                     max_snap_distance=pp.max_snap_distance, n_jobs=n_jobs,
                                     overwrite=overwrite, progress=progress,

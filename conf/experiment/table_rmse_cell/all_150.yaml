@@ -4,4 +4,4 @@ defaults:
   - override /aug: all
 
 trainer:
-  max_epochs: ${oc.select:sweep_epochs.long,150}
+  max_epochs: ${sweep_epochs.long}

@@ -4,4 +4,4 @@ defaults:
   - override /aug: none
 
 trainer:
-  max_epochs: ${oc.select:sweep_epochs.short,50}
+  max_epochs: ${sweep_epochs.short}

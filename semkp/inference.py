@@ -1,0 +1,229 @@
+"""Checkpoint loading and the predictor: what every command that runs a trained model needs.
+
+predict, evaluate, robustness and annotate (and train's `init_from`) load models here:
+- `resolve_checkpoint`: a `ckpt=` value (a path, or `pretrained` for the bundled model);
+- `read_checkpoint`: the checkpoint dict, checked to be semkp's, safely (weights_only);
+- `load_model` -> `Predictor`: the backbone rebuilt from the checkpoint's meta alone (no
+  training config), with the keypoint schema, the point count it was trained on and the
+  fewest points it accepts (the backbone's own `min_points`);
+- `input_rows`: which rows of a scan the model sees (preprocess's seeded subset);
+- `low_confidence_of`: the low-confidence threshold (override, calibrated, or 0.6).
+"""
+from __future__ import annotations
+
+import pickle
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from semkp.errors import SemkpError
+from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
+from semkp.scan import KeypointSchema
+
+#: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).
+DEFAULT_N_POINTS = 20000
+#: Between the paper's peak heat of a well seen (0.79) and a poorly seen (0.45) keypoint:
+#: the threshold of a checkpoint that carries no calibrated one (meta `low_confidence`).
+DEFAULT_LOW_CONFIDENCE = 0.6
+#: Fewest points any backbone can take (PointNet++ interpolates from 3 neighbours).
+NET_MIN_POINTS = 3
+
+
+# ----------------------------------------------------------------------------- model
+def resolve_checkpoint(ckpt: str | Path) -> Path:
+    """What a `ckpt=` (or `init_from=`) value names: a path, or `pretrained` for the model
+    bundled with semkp (`semkp.pretrained.path()`; SemkpError when this installation has
+    none). The one place the name is resolved: predict, evaluate, robustness, annotate
+    and train's init_from all come through here (read_checkpoint calls it)."""
+    if str(ckpt) != "pretrained":
+        return Path(ckpt).expanduser()
+    try:
+        from semkp import pretrained
+    except ModuleNotFoundError as e:
+        if e.name not in ("semkp.pretrained", "semkp"):
+            raise  # the bundle exists but something it needs is missing: a real error
+        raise SemkpError("ckpt=pretrained: no bundled model in this installation; "
+                         "pass ckpt=PATH") from None
+    return Path(pretrained.path())
+
+
+def _bundle_as_checkpoint(ckpt: dict, path: Path) -> dict:
+    """A bundled-weights file (semkp.pretrained's format) in the layout of a Lightning
+    checkpoint of semkp.train: `state_dict` with the `net.` prefix and
+    `hyper_parameters.meta`, so every reader of checkpoints takes either."""
+    from semkp.pretrained import FORMAT_VERSION
+    if ckpt.get("format_version") != FORMAT_VERSION:
+        raise SemkpError(f"bundled-weights file of format version {ckpt.get('format_version')!r}; "
+                         f"this semkp reads version {FORMAT_VERSION}", path)
+    weights, meta = ckpt.get("state_dict"), ckpt.get("meta")
+    if not isinstance(weights, dict) or not isinstance(meta, dict):
+        raise SemkpError("bundled-weights file without a state_dict and meta", path)
+    return {"state_dict": {f"net.{k}": v for k, v in weights.items()},
+            "hyper_parameters": {"meta": meta}, "semkp_bundle": True}
+
+
+def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    """The checkpoint's dict, checked to be a semkp one (SemkpError naming the file).
+
+    Takes a Lightning checkpoint of semkp.train or a bundled-weights file
+    (semkp.pretrained; returned in the Lightning layout, with `semkp_bundle: True`),
+    and the name `pretrained` (resolve_checkpoint).
+    torch.load with weights_only=True: semkp checkpoints hold plain values only (tensors,
+    numbers, strings, dicts), so nothing in the file can run code while it loads.
+    """
+    path = resolve_checkpoint(path)
+    if not path.is_file():
+        raise SemkpError("checkpoint not found", path)
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:
+        text = str(e)
+        if "can still be loaded" not in text:  # not a torch file at all
+            raise SemkpError("not a readable PyTorch checkpoint", path) from None
+        found = re.search(r"GLOBAL (\S+) was not an allowed global", text)
+        what = f" ({found.group(1)})" if found else ""
+        raise SemkpError(f"checkpoint holds a pickled object{what} that safe loading "
+                         "(weights_only) refuses: not a checkpoint of semkp.train", path) from None
+    except Exception as e:  # not a zip / pickle, truncated, a class that no longer exists
+        raise SemkpError(f"not a readable PyTorch checkpoint ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
+    if isinstance(ckpt, dict) and ckpt.get("format") == "semkp-weights":
+        ckpt = _bundle_as_checkpoint(ckpt, path)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise SemkpError("not a Lightning checkpoint (no state_dict)", path)
+    meta = (ckpt.get("hyper_parameters") or {}).get("meta")
+    if not isinstance(meta, dict) or not meta.get("backbone") or not meta.get("keypoints"):
+        raise SemkpError("not a semkp checkpoint: hyper_parameters has no meta with the "
+                         "backbone and keypoint schema (save it with semkp.train)", path)
+    return ckpt
+
+
+def low_confidence_of(meta: dict | None, override: float | None = None) -> tuple[float, str]:
+    """(threshold, where it came from): `override` when given ("override"), else the
+    checkpoint meta's calibrated `low_confidence` ("checkpoint"), else 0.6 ("default")."""
+    if override is not None:
+        value = float(override)
+        if not 0.0 <= value <= 1.0:
+            raise SemkpError(f"low_confidence={override}: expected a peak heat in [0, 1]")
+        return value, "override"
+    stored = (meta or {}).get("low_confidence")
+    if isinstance(stored, (int, float)) and not isinstance(stored, bool) and 0.0 <= stored <= 1.0:
+        return float(stored), "checkpoint"
+    return DEFAULT_LOW_CONFIDENCE, "default"
+
+
+@dataclass
+class Predictor:
+    """A trained backbone with what inference needs (see `load_model`)."""
+
+    net: torch.nn.Module
+    schema: KeypointSchema
+    meta: dict
+    device: torch.device
+    n_points: int
+    min_points: int
+    path: Path | None = None
+
+    @torch.inference_mode()
+    def predict(self, points: np.ndarray, method: str = "refined",
+                radius: float = DEFAULT_RADIUS) -> dict:
+        """points (n, 3) -> dict: heat (n, m), keypoints (m, 3), confidence (m,), peak (m,)."""
+        x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
+        h = self.net(x, None)
+        return {"heat": h[0].float().cpu().numpy(),
+                "keypoints": extract_keypoints(h, x, method, radius)[0].cpu().numpy(),
+                "confidence": confidence(h)[0].cpu().numpy(),
+                "peak": peak_index(h)[0].cpu().numpy()}
+
+
+def resolve_device(device: str | None) -> torch.device:
+    """'cpu' | 'cuda' | 'cuda:N' | 'auto' (cuda if available)."""
+    device = str(device or "cpu")
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise SemkpError(f"device={device} but torch sees no CUDA device; use device=cpu")
+    try:
+        return torch.device(device)
+    except RuntimeError as e:
+        raise SemkpError(f"device={device}: {e}") from None
+
+
+def load_model(ckpt_path: str | Path, device: str = "cpu",
+               min_points: int | None = None) -> Predictor:
+    """Rebuild the backbone from a checkpoint's meta and load its `net.` weights.
+    `ckpt_path`: a Lightning checkpoint, a bundled-weights file, or `pretrained`.
+
+    Nothing of the training config is needed. Raises SemkpError on a missing or foreign
+    checkpoint, or weights that do not fit the backbone the meta describes.
+    """
+    from hydra.utils import instantiate
+
+    path = resolve_checkpoint(ckpt_path)
+    dev = resolve_device(device)
+    ckpt = read_checkpoint(path, map_location=dev)  # straight onto the GPU with device=cuda
+    meta = ckpt["hyper_parameters"]["meta"]
+    try:
+        schema = KeypointSchema.from_config(meta["keypoints"])
+    except SemkpError as e:
+        raise SemkpError(f"checkpoint meta: {e}", path) from None
+    try:
+        from semkp.models import complete_backbone_config
+        net = instantiate(complete_backbone_config(meta["backbone"]), out_channels=schema.m)
+    except Exception as e:
+        raise SemkpError(f"cannot build the backbone of its meta ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})", path) from None
+    weights = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    if not weights:
+        raise SemkpError("checkpoint state_dict has no 'net.' weights", path)
+    try:
+        net.load_state_dict(weights, strict=True)
+    except RuntimeError as e:
+        first = str(e).splitlines()[0] + " " + (str(e).splitlines()[1].strip() if "\n" in str(e) else "")
+        raise SemkpError(f"weights do not fit the backbone of its meta ({first[:200]})", path) from None
+    net.eval().to(dev)
+    n_points = int(meta.get("n_points") or DEFAULT_N_POINTS)
+    if min_points is None:  # the backbone's own answer (PointNet++: its first FPS level)
+        own = getattr(net, "min_points", None)
+        min_points = own(n_points) if callable(own) else max(1, n_points // 10)
+    # whatever is asked, a cloud needs NET_MIN_POINTS (PointNet++'s feature propagation
+    # interpolates from 3 neighbours; fewer gave a bare ValueError deep in the network)
+    return Predictor(net=net, schema=schema, meta=meta, device=dev, n_points=n_points,
+                     min_points=max(int(min_points), NET_MIN_POINTS), path=path)
+
+
+# ----------------------------------------------------------------------------- inputs
+def input_rows(n: int, name: str, n_points: int, min_points: int, seed: int = 0,
+               path: Path | None = None) -> np.ndarray:
+    """Rows of an n-point scan the model sees: a seeded subset of n_points as preprocess
+    draws it when n > n_points, else all. SemkpError if n < min_points."""
+    from semkp.preprocess import scan_seed, subset_indices
+    if n < min_points:
+        raise SemkpError(f"scan has {n} points, far fewer than the model's input "
+                         f"({n_points} points; at least min_points={min_points} needed)", path)
+    if n > n_points:
+        return subset_indices(n, n_points, np.random.default_rng(scan_seed(seed, name)))
+    return np.arange(n)
+
+
+def model_line(predictor: Predictor) -> str:
+    """Which model a command uses, in one line (the bundled one with its provenance)."""
+    from semkp import pretrained
+    if pretrained.is_bundled(predictor.path):
+        return f"model: {pretrained.describe()}"
+    return f"model: checkpoint {predictor.path}"
+
+
+def parse_low_confidence(value) -> float | None:
+    """A config value that may be null (None), else a number (SemkpError otherwise)."""
+    if value in (None, "", "null"):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise SemkpError(f"low_confidence={value!r}: expected a number in [0, 1] or null") from None
+
+
