@@ -127,8 +127,9 @@ class ScanDataset(Dataset):
     def __init__(self, files: Sequence[str | Path], *, train: bool = False,
                  aug: Mapping | None = None, target: Mapping | None = None,
                  schema: KeypointSchema = CATTLE, train_points: int | None = 16384,
-                 seed: int = 0):
+                 seed: int = 0, cohort: str = ""):
         self.files = [Path(f) for f in files]
+        self.cohort = str(cohort)  # what the scans are for ("val", "test_curve", ...): in every batch
         self.train = train
         self.aug = check_config(aug)  # plain dicts: pickles cheaply to workers
         self.target = dict(target or {})
@@ -161,7 +162,8 @@ class ScanDataset(Dataset):
         else:
             target = compute_targets(scan, self.target)
         return {"points": scan.points, "target": target, "keypoints": scan.keypoints,
-                "keypoint_index": scan.keypoint_index, "camera": scan.camera, "name": scan.name}
+                "keypoint_index": scan.keypoint_index, "camera": scan.camera, "name": scan.name,
+                "cohort": self.cohort}
 
 
 class EpochSampler(Sampler):
@@ -210,6 +212,7 @@ class Collate:
             "keypoint_index": stack("keypoint_index", np.int64),
             "camera": stack("camera", np.int64),
             "name": [it["name"] for it in items],
+            "cohort": items[0].get("cohort", ""),  # one loader, one dataset: one cohort per batch
             "nbrs": None if self.precompute is None else self.precompute(points),
         }
         return batch
@@ -288,7 +291,8 @@ class KeypointDataModule(L.LightningDataModule):
         if self.test_curve < -1:
             raise SemkpError(f"data.test_curve = {test_curve}: expected 0 (off), -1 (every test "
                              "scan) or the number of test scans evaluated each epoch")
-        #: What each validation loader holds, by Lightning's dataloader_idx (see val_dataloader).
+        #: What each validation loader holds (see val_dataloader); batches also carry it as
+        #: batch["cohort"], which is what the LightningModule reads.
         self.val_loader_names: list[str] = []
         self.n_points: int | None = None
         self.collate = Collate(_as_object(precompute))
@@ -344,15 +348,16 @@ class KeypointDataModule(L.LightningDataModule):
         common = dict(target=self.target, schema=self.schema, seed=self.seed)
         self.datasets = {
             "train": ScanDataset(train, train=True, aug=self.aug, train_points=self.train_points,
-                                 **common),
-            "val": ScanDataset(val, **common),
-            "test": ScanDataset(test, **common),
+                                 cohort="train", **common),
+            "val": ScanDataset(val, cohort="val", **common),
+            "test": ScanDataset(test, cohort="test", **common),
         }
         if self.test_curve:  # a fixed, evenly spread part of the test cohort, every epoch
             n = len(test) if self.test_curve == -1 else min(self.test_curve, len(test))
             pick = np.unique(np.linspace(0, len(test) - 1, n).round().astype(int)) if n else []
             self.files["test_curve"] = [test[i] for i in pick]
-            self.datasets["test_curve"] = ScanDataset(self.files["test_curve"], **common)
+            self.datasets["test_curve"] = ScanDataset(self.files["test_curve"], cohort="test_curve",
+                                                      **common)
 
     # -- epochs
     def set_epoch(self, epoch: int) -> None:

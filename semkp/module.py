@@ -209,15 +209,10 @@ class KeypointModule(L.LightningModule):
             set_rng_states(checkpoint["semkp_rng_states"])
         self._resume_best = checkpoint.get("semkp_val_kp_rmse_best")
 
-    def _val_loader_names(self) -> list[str]:
-        """What each validation loader holds (KeypointDataModule.val_loader_names)."""
-        dm = getattr(self._trainer, "datamodule", None) if self._trainer else None
-        return getattr(dm, "val_loader_names", None) or ["val"]
-
     def validation_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
         heat, loss = self._step(batch)
         b = batch["points"].shape[0]
-        if self._val_loader_names()[dataloader_idx] == "test_curve":
+        if batch.get("cohort") == "test_curve":  # the batch says which cohort it holds
             self.test_curve_loss(loss, weight=b)
             self.test_curve_kp.update(heat, batch["points"], batch["keypoints"])
             self.log("test_curve/loss", self.test_curve_loss, on_step=False, on_epoch=True,
@@ -231,7 +226,7 @@ class KeypointModule(L.LightningModule):
             self._image_batch = (batch, heat.detach())
 
     def on_validation_epoch_end(self) -> None:
-        if "test_curve" in self._val_loader_names():
+        if self.test_curve_kp.update_called:
             res = self.test_curve_kp.compute()
             self.test_curve_kp.reset()
             self.log("test_curve/kp_rmse", res["kp_rmse"])
