@@ -46,7 +46,7 @@ from typing import Mapping
 import numpy as np
 
 # Re-exported: semkp.augment stays the one import for callers.
-from semkp.augment_params import (PARTS, defaults, AugmentParams, check_config,
+from semkp.augment_params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
                                   sample_params)
 from semkp.augment_transforms import (_affine_rows, _linear, camera_affine, camera_rows,
                                       flip_matrix, rodrigues, scale_matrix,

@@ -22,6 +22,9 @@ from semkp.scan import CATTLE, KeypointSchema
 
 #: Parts of an augmentation config, in the order their random numbers are drawn.
 PARTS = ("calibration", "dropout", "scale", "flip", "shear_sideway", "shear_forward")
+#: Parts that are not the paper's: where the cloud ends (semkp.augment_cloud_end). They
+#: draw from their own random stream, so switching them on changes no other part's draw.
+CLOUD_END = ("strays", "cut")
 
 
 
@@ -31,8 +34,8 @@ def _defaults() -> dict[str, dict]:
     from semkp.cli import CONF_DIR
     path = Path(CONF_DIR) / "aug" / "none.yaml"
     data = yaml.safe_load(path.read_text())
-    if set(data) != set(PARTS):
-        raise SemkpError(f"expected the parts {list(PARTS)}", path)
+    if set(data) != set(PARTS) | set(CLOUD_END):
+        raise SemkpError(f"expected the parts {list(PARTS + CLOUD_END)}", path)
     return data
 
 
@@ -103,18 +106,23 @@ def _part(cfg: Mapping | None, name: str) -> dict:
 def check_config(cfg: Mapping | None) -> dict[str, dict]:
     """Validate an aug config (see conf/aug/) and return it as plain dicts with defaults."""
     if cfg is not None:
-        unknown = set(cfg.keys()) - set(PARTS)
+        unknown = set(cfg.keys()) - set(PARTS) - set(CLOUD_END)
         if unknown:
-            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; expected {list(PARTS)}")
-    parts = {name: _part(cfg, name) for name in PARTS}
+            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; expected {list(PARTS + CLOUD_END)}")
+    parts = {name: _part(cfg, name) for name in PARTS + CLOUD_END}
     checks = [("calibration", "rotation_sigma", 0, None), ("calibration", "translation_sigma", 0, None),
               ("dropout", "keep_prob", 0, 1), ("scale", "sigma", 0, None), ("flip", "prob", 0, 1),
-              ("shear_sideway", "theta_sigma", 0, None), ("shear_forward", "theta_sigma", 0, None)]
+              ("shear_sideway", "theta_sigma", 0, None), ("shear_forward", "theta_sigma", 0, None),
+              ("strays", "max_share", 0, 0.2), ("cut", "prob", 0, 1)]
     for name, key, lo, hi in checks:
         v = parts[name][key]
         if not isinstance(v, (int, float)) or v < lo or (hi is not None and v > hi):
             raise SemkpError(f"aug.{name}.{key} = {v!r}: expected a number in "
                              f"[{lo}, {'inf' if hi is None else hi}]")
+    depth = parts["cut"]["depth"]
+    if (not isinstance(depth, (list, tuple)) or len(depth) != 2
+            or not all(isinstance(d, (int, float)) for d in depth) or not 0 <= depth[0] <= depth[1]):
+        raise SemkpError(f"aug.cut.depth = {depth!r}: expected [low, high] metres, 0 <= low <= high")
     return parts
 
 

@@ -27,6 +27,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from semkp import io
 from semkp.augment import augment, check_config, compute_targets
+from semkp.augment_cloud_end import augment_cloud_end
 from semkp.errors import SemkpError
 from semkp.memory import keep_freed_memory
 from semkp.scan import CATTLE, KeypointSchema, Scan
@@ -156,6 +157,10 @@ class ScanDataset(Dataset):
         if self.train:
             rng = np.random.default_rng([self.seed, int(epoch), int(index)])
             scan, target = augment(scan, rng, self.aug, self.target, self.schema)
+            # where the cloud ends (aug.strays / aug.cut): a stream of its own, so these
+            # parts on or off leave every other draw of the sample as it was
+            scan, target = augment_cloud_end(scan, target, np.random.default_rng(
+                [self.seed, int(epoch), int(index), 1]), self.aug, self.schema)
             if self.train_points is not None:
                 rows = draw_points(rng, scan.n, self.train_points)
                 scan, target = scan.select(rows), target[rows]

@@ -119,12 +119,17 @@ def add_strays(scan: Scan, fraction: float, rng: np.random.Generator,
                         curvature=None)
 
 
-def cut_below(scan: Scan, depth: float, schema: KeypointSchema = CATTLE) -> Scan:
-    """The scan without every point lower than (mean leg-top height - depth), depth in
-    metres (the leg tops are the schema's names containing "leg", at their annotated
+def cut_mask(scan: Scan, depth: float, schema: KeypointSchema = CATTLE) -> np.ndarray:
+    """(n,) bool: the points at or above (mean leg-top height - depth), depth in metres
+    (the leg tops are the schema's names containing "leg", at their annotated
     coordinates); keypoint vertices are always kept."""
     z_cut = float(scan.keypoints[leg_indices(schema), 2].mean()) - float(depth)
     keep = scan.points[:, 2] >= z_cut
     kpi = scan.keypoint_index
     keep[kpi[kpi >= 0]] = True
-    return scan.select(keep)
+    return keep
+
+
+def cut_below(scan: Scan, depth: float, schema: KeypointSchema = CATTLE) -> Scan:
+    """The scan without every point lower than (mean leg-top height - depth): cut_mask."""
+    return scan.select(cut_mask(scan, depth, schema))

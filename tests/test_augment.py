@@ -301,11 +301,12 @@ def test_aug_configs_share_one_shape(name):
         cfg = compose(config_name=name)
     from omegaconf import OmegaConf
     cfg = OmegaConf.to_container(cfg)
-    assert set(cfg) == set(A.PARTS)
-    assert A.check_config(cfg) == {k: {**A.defaults()[k], **cfg[k]} for k in A.PARTS}
+    assert set(cfg) == set(A.PARTS) | set(A.CLOUD_END)
+    assert A.check_config(cfg) == {k: {**A.defaults()[k], **cfg[k]} for k in A.PARTS + A.CLOUD_END}
     for part, node in cfg.items():
         assert set(node) == set(A.defaults()[part])
-        assert node["enabled"] == (name == "all" or name == part)
+        # the paper's parts: on in their own file and in all; the cloud-end parts: off
+        assert node["enabled"] == (part in A.PARTS and (name == "all" or name == part))
     # the yaml holds the paper's values
     assert cfg["calibration"]["rotation_sigma"] == 0.03 and cfg["dropout"]["keep_prob"] == 0.95
     assert math.isclose(cfg["shear_forward"]["theta_sigma"], math.pi / 20)

@@ -21,3 +21,14 @@ shear_sideway:          # y' = y + tan(theta) x, theta ~ N(0, theta_sigma)
 shear_forward:          # y' = y + tan(theta) z, theta ~ N(0, theta_sigma)
   enabled: false
   theta_sigma: 0.15707963267948966  # pi/20 rad
+# Not the paper's (semkp/augment_cloud_end.py): where the cloud ends. Real scans end just
+# below the leg tops, with a few stray points further down (docs/RIG.md); these teach a
+# model not to read a leg top off the cloud's lower edge. Their own random stream: off,
+# every other part draws as before. aug=all_cloud_end switches both on over aug=all.
+strays:                 # flying-pixel trails and a far-side glimpse added below the body
+  enabled: false        # (semkp.fault_strays.add_strays); their target heat is 0
+  max_share: 0.01       # share of the scan's points added, uniform in [0, max_share]
+cut:                    # every point below (mean leg-top height - depth) removed
+  enabled: false        # (keypoint points always kept)
+  prob: 0.5             # share of the training samples cut
+  depth: [0.0, 0.3]     # m, uniform
