@@ -123,7 +123,7 @@ def test_gather_per_cloud():
 # --------------------------------------------------------------------------------- model
 @pytest.mark.parametrize("kw", [
     {},
-    {"activation": "none", "xyz_features": True, "dropout": 0.0},
+    {"output_activation": "none", "xyz_features": True, "dropout": 0.0},
     {"radius": ((0.15, 0.3), 0.6, (0.8, 1.2), 2.0), "nsample": ((4, 8), 8, (4, 4), 4),
      "sa_mlps": (((8, 8, 16), (16, 16, 32)), (64, 64, 128), ((64, 64), (64, 128)), (256, 256, 512))},
 ], ids=["ssg", "identity-xyz", "msg"])
@@ -133,7 +133,7 @@ def test_shapes_range_and_gradients(kw):
     pts = torch.from_numpy(np.stack([cloud(200, 0), cloud(200, 1)]))
     out = model(pts)
     assert out.shape == (2, 200, 6) and out.dtype == torch.float32
-    if kw.get("activation") != "none":
+    if kw.get("output_activation") != "none":
         assert out.min() >= 0 and out.max() <= 1
     out.square().mean().backward()
     for name, prm in model.named_parameters():
@@ -191,8 +191,8 @@ def test_mismatched_neighbourhoods_are_refused():
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="one entry per level"):
         build_backbone("pointnet2", "paper", npoint=(64, 16), radius=(0.1,))
-    with pytest.raises(ValueError, match="activation"):
-        build_backbone("pointnet2", "paper", activation="tanh")
+    with pytest.raises(ValueError, match="output_activation"):
+        build_backbone("pointnet2", "paper", output_activation="tanh")
 
 
 @pytest.mark.slow
@@ -228,3 +228,16 @@ def test_overfits_one_scan():
         if step >= 100 and step % 50 == 49 and kp_rmse() < 0.02:
             break
     assert kp_rmse() < 0.02
+
+
+def test_a_checkpoint_config_with_the_old_activation_name_still_builds():
+    # checkpoints written before the rename (the bundled model among them) say `activation`
+    from semkp.models import backbone_config, complete_backbone_config
+    old = backbone_config("pointnet2")
+    old["activation"] = old.pop("output_activation")
+    del old["workers"]  # and an argument it lacks comes from conf/backbone/pointnet2.yaml
+    full = complete_backbone_config(old)
+    assert "activation" not in full and full["output_activation"] == "sigmoid"
+    assert full["workers"] == backbone_config("pointnet2")["workers"]
+    from hydra.utils import instantiate
+    assert instantiate(full).output_activation == "sigmoid"

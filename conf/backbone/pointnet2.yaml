@@ -14,7 +14,7 @@ fp_mlps: [[256, 256], [256, 256], [256, 128], [128, 128, 128]]   # deepest level
 head: [128]
 dropout: 0.5
 width: 0.5                 # multiplies every hidden width (preset=paper: 1.0)
-activation: sigmoid        # sigmoid | none
+output_activation: sigmoid # sigmoid | none
 xyz_features: false        # absolute coordinates as input features too
 fps: auto                  # auto (bucket FPS from 1024 points up, exact below) | bucket | exact
 search: cpu                # forward's own search when no nbrs come: cpu (fpsample/scipy) | torch

@@ -49,13 +49,21 @@ def build_backbone(name: str, preset: str = "cpu", **overrides):
     return get_class(cfg.pop("_target_"))(**cfg)  # a bad value raises the class's own error
 
 
+#: Arguments renamed since checkpoints were first written: _target_ -> {old: new}.
+RENAMED = {"semkp.models.PointNet2": {"activation": "output_activation"}}
+
+
 def complete_backbone_config(cfg) -> dict:
-    """A saved backbone config (a checkpoint's meta) with the keys it lacks taken from the
-    conf/backbone/ file of the same `_target_`: a checkpoint written before a backbone
-    gained an argument still loads, with that argument at the file's value."""
+    """A saved backbone config (a checkpoint's meta) in today's terms: renamed arguments
+    (RENAMED) under their new names, and the keys it lacks taken from the conf/backbone/
+    file of the same `_target_` (a checkpoint written before a backbone gained an
+    argument still loads, with that argument at the file's value)."""
     from omegaconf import OmegaConf
     from semkp.cli import CONF_DIR
     given = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else dict(cfg)
+    for old, new in RENAMED.get(given.get("_target_"), {}).items():
+        if old in given and new not in given:
+            given[new] = given.pop(old)
     for path in sorted((Path(CONF_DIR) / "backbone").glob("*.yaml")):
         base = OmegaConf.to_container(_load_group_file(path), resolve=True)
         if base.get("_target_") == given.get("_target_"):

@@ -231,7 +231,8 @@ class PointNet2(nn.Module):
         fp_mlps: per FP level, deepest first (the last one ends at the input points).
         head: hidden widths of the per-point head. dropout: before its last layer.
         width: multiplier on every hidden width (SA, FP, head), rounded, at least 1.
-        activation: "sigmoid" (targets are RBFs in [0, 1]) or "none".
+        output_activation: "sigmoid" (targets are RBFs in [0, 1]) or "none" (the name
+            KPConvNet uses too; checkpoints written before 2026-12-17 say `activation`).
         xyz_features: also feed absolute coordinates as input features (level 0), for
             data whose frame is fixed; off by default: on bare coordinates PointNet++ sees
             only offsets within each ball, so the heat does not depend on where the
@@ -258,7 +259,7 @@ class PointNet2(nn.Module):
         head: Sequence[int],
         dropout: float,
         width: float,
-        activation: str | None,
+        output_activation: str | None,
         xyz_features: bool,
         fps: str,
         search: str,
@@ -270,8 +271,9 @@ class PointNet2(nn.Module):
             raise ValueError(f"PointNet2: npoint, radius, nsample, sa_mlps and fp_mlps need one "
                              f"entry per level ({levels}), got {len(radius)}, {len(nsample)}, "
                              f"{len(sa_mlps)}, {len(fp_mlps)}")
-        if activation not in _ACTIVATIONS:
-            raise ValueError(f"PointNet2: activation must be sigmoid or none, got {activation!r}")
+        if output_activation not in _ACTIVATIONS:
+            raise ValueError(f"PointNet2: output_activation must be sigmoid or none, got "
+                             f"{output_activation!r}")
         if search not in ("cpu", "torch"):
             raise ValueError(f"PointNet2: search must be cpu or torch, got {search!r}")
 
@@ -286,7 +288,7 @@ class PointNet2(nn.Module):
             fps=fps, workers=workers)
         self.search = search
         self.xyz_features = xyz_features
-        self.activation = activation
+        self.output_activation = output_activation
 
         channels = [3 if xyz_features else 0]
         self.sa = nn.ModuleList()
@@ -358,5 +360,5 @@ class PointNet2(nn.Module):
         for level, fp in zip(range(len(self.sa), 0, -1), self.fp):
             h = fp(h, nbrs[f"fp{level}_idx"], nbrs[f"fp{level}_weight"], feats[level - 1])
         h = self.head(h.reshape(b * n, -1)).view(b, n, -1)
-        act = _ACTIVATIONS[self.activation]
+        act = _ACTIVATIONS[self.output_activation]
         return h if act is None else act(h)
