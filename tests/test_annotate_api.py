@@ -38,6 +38,10 @@ ANNOTATED, UNANNOTATED = ("test_0000", "test_0001"), ("test_0002", "test_0003")
 CAMERA_IDS = np.array([0, 9, 16, 1000])  # any non-negative integers
 
 
+#: ModelPredictions' values, as conf/annotate.yaml gives them
+PREDICT_OPTS = {"method": "refined", "radius": 0.03, "seed": 0}
+
+
 @pytest.fixture(scope="session")
 def tiny(tmp_path_factory):
     return make_tiny_checkpoint(tmp_path_factory)
@@ -135,7 +139,7 @@ def predictor(tiny):
 
 
 def model_folder(root: Path, predictor, **kw) -> ScanFolder:
-    return ScanFolder(root, CATTLE, ModelPredictions(predictor, root / io.CLOUDS), **kw)
+    return ScanFolder(root, CATTLE, ModelPredictions(predictor, root / io.CLOUDS, **PREDICT_OPTS), **kw)
 
 
 # ----------------------------------------------------------------------------- the list
@@ -455,8 +459,8 @@ def test_config_builds_the_folder_with_model_and_preprocess(root, tiny):
     assert folder.info()["model"]["path"] == str(tiny["ckpt"])
     assert folder.low_confidence == 0.6  # the tiny checkpoint carries no calibrated threshold
     assert build_folder(_cfg(f"root={root}", "low_confidence=0.3")).low_confidence == 0.3
-    from semkp.annotate.app import low_confidence_threshold
-    assert low_confidence_threshold(None, {"low_confidence": 0.42}) == 0.42  # calibrated
+    from semkp.inference import low_confidence_of
+    assert low_confidence_of({"low_confidence": 0.42}) == (0.42, "checkpoint")  # calibrated
     (root / "predictions").mkdir()
     plain = build_folder(_cfg(f"root={root}"))  # ROOT/predictions/ exists: read from there
     assert isinstance(plain.predictions, FilePredictions) and plain.jobs is None
@@ -468,7 +472,7 @@ def test_config_builds_the_folder_with_model_and_preprocess(root, tiny):
     (["root={tmp}"], "error: {tmp}: no 'clouds' folder (expected ROOT/clouds/*.ply)"),
     (["root={root}", "ckpt={tmp}/missing.ckpt"], "error: {tmp}/missing.ckpt: checkpoint not found"),
     (["root={root}", "low_confidence=2"],
-     "error: low_confidence=2.0: expected a peak heat in [0, 1] or null"),
+     "error: low_confidence=2.0: expected a peak heat in [0, 1]"),
     (["root={root}", "predictions={tmp}/nopred"],
      "error: {tmp}/nopred: predictions folder not found"),
 ])

@@ -79,7 +79,8 @@ def page_on(tiny, big_scan, tmp_path):
         for f in (big_scan / sub).iterdir():
             shutil.copy(f, root / sub / f.name)
     from semkp.inference import load_model
-    folder = ScanFolder(root, CATTLE, ModelPredictions(load_model(tiny["ckpt"]), root / io.CLOUDS))
+    folder = ScanFolder(root, CATTLE, ModelPredictions(load_model(tiny["ckpt"]), root / io.CLOUDS,
+                                                      method="refined", radius=0.03, seed=0))
     errors: list[str] = []
     with serving(folder) as base, sync_playwright() as pw, \
             tempfile.TemporaryDirectory() as profile:

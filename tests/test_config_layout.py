@@ -111,6 +111,7 @@ CONFIG_FUNCTIONS = {
     "evaluate": ["semkp.evaluate.evaluate_dataset"],
     "preprocess": ["semkp.preprocess.preprocess_folder"],
     "robustness": ["semkp.robustness_run.Options"],         # a dataclass: its fields
+    "annotate": ["semkp.annotate.predictions.ModelPredictions"],
     "experiment/robustness": ["semkp.robustness_run.Options"],
 }
 

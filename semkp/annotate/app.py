@@ -14,26 +14,6 @@ from pathlib import Path
 from semkp.errors import SemkpError
 
 
-#: The flag threshold when neither low_confidence= nor the checkpoint gives one.
-DEFAULT_LOW_CONFIDENCE = 0.6
-
-
-def low_confidence_threshold(value, meta: dict | None) -> float:
-    """low_confidence= when given, else the checkpoint's calibrated threshold (meta
-    `low_confidence`, which semkp.predict also uses), else 0.6."""
-    if value is None:
-        stored = (meta or {}).get("low_confidence")
-        ok = isinstance(stored, (int, float)) and not isinstance(stored, bool)
-        return float(stored) if ok and 0.0 <= stored <= 1.0 else DEFAULT_LOW_CONFIDENCE
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if not 0.0 <= value <= 1.0:
-        raise SemkpError(f"low_confidence={value}: expected a peak heat in [0, 1] or null")
-    return value
-
-
 def build_folder(cfg):
     """A ScanFolder from the annotate config (see conf/annotate.yaml)."""
     from semkp import io
@@ -57,8 +37,8 @@ def build_folder(cfg):
             raise SemkpError(f"the checkpoint's keypoints {list(predictor.schema.names)} are "
                              f"not those of keypoints= {list(schema.names)}; pass the "
                              "matching keypoints=NAME", predictor.path)
-        predictions = ModelPredictions(predictor, root / io.CLOUDS, cfg.method,
-                                       float(cfg.radius), int(cfg.seed))
+        predictions = ModelPredictions(predictor, root / io.CLOUDS, method=cfg.method,
+                                       radius=float(cfg.radius), seed=int(cfg.seed))
         meta = predictor.meta
     else:
         folder = cfg.get("predictions") or root / "predictions"
@@ -72,7 +52,8 @@ def build_folder(cfg):
             m=schema.m, n_points=int(cfg.n_points), seed=int(cfg.seed),
             max_snap_distance=float(cfg.max_snap_distance), target_form=cfg.target.form,
             eps=float(cfg.target.eps), t_coef=float(cfg.t_coef)))
-    threshold = low_confidence_threshold(cfg.get("low_confidence"), meta)
+    from semkp.inference import low_confidence_of, parse_low_confidence
+    threshold, _ = low_confidence_of(meta, parse_low_confidence(cfg.get("low_confidence")))
     return ScanFolder(root, schema, predictions, jobs, threshold)
 
 

@@ -46,8 +46,8 @@ def quantize_heat(heat: np.ndarray) -> np.ndarray:
 class ModelPredictions:
     """A loaded semkp.inference.Predictor over the folder's scans (see the module docstring)."""
 
-    def __init__(self, predictor, clouds: str | Path, method: str = "refined",
-                 radius: float = 0.03, seed: int = 0):
+    def __init__(self, predictor, clouds: str | Path, *, method: str, radius: float, seed: int):
+        # method, radius, seed: conf/annotate.yaml's (as predict's)
         self.predictor = predictor
         self.clouds = Path(clouds)  # ROOT/clouds: where the worker finds NAME.ply
         self.method, self.radius, self.seed = method, float(radius), int(seed)
