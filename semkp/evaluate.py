@@ -205,7 +205,8 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
     unknown = sorted(set(options) - set(OPTIONS))
     if unknown:
         raise SemkpError(f"evaluate: unknown option {unknown[0]}; expected one of {', '.join(OPTIONS)}")
-    o = {**{k: conf_values("evaluate")[k] for k in OPTIONS}, **options}
+    values = conf_values("evaluate")
+    o = {**{k: values[k] for k in OPTIONS}, **options}
     method, radius, pck_cm = str(o["method"]), float(o["radius"]), tuple(float(r) for r in o["pck_cm"])
     n_render, seed, progress, low_confidence = int(o["n_render"]), int(o["seed"]), bool(o["progress"]), o["low_confidence"]
     from tqdm import tqdm
