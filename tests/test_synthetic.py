@@ -192,6 +192,34 @@ def test_collections_differ_in_every_parameter(default_cfg):
     np.testing.assert_allclose(a.calib.nominal.t[upper], b.calib.nominal.t[upper])
 
 
+def test_lower_rows_follow_the_herd(default_cfg):
+    """The crew sets the lower rows for the collection's herd: with lower_z_follow f
+    every pose of each lower-row camera (designed, built, calibrated, kicked) is raised
+    by f times the shift of the herd's mean leg-top height (hip height x withers ratio
+    minus chest depth), and nothing else moves; the other draws stay as they were."""
+    import dataclasses
+    from semkp.synthetic.collection import herd_leg_top
+    g = default_cfg
+    still = dataclasses.replace(g, collection=dataclasses.replace(g.collection, lower_z_follow=0.0))
+    half = dataclasses.replace(g, collection=dataclasses.replace(g.collection, lower_z_follow=0.5))
+    a0, a1 = draw_collection(still, "train"), draw_collection(half, "train")
+    a = a1.animal
+    expect = 0.5 * ((a.hip_height[0] * a.withers_ratio[0] - a.chest_depth[0])
+                    - (g.animal.hip_height[0] * g.animal.withers_ratio[0] - g.animal.chest_depth[0]))
+    assert abs(expect) > 1e-3                      # the train herd is drawn off the design
+    assert a1.drawn["lower_z_follow"] == pytest.approx(expect, abs=1e-12)
+    assert herd_leg_top(a) - herd_leg_top(g.animal) == pytest.approx(2 * expect, abs=1e-12)
+    lower = a0.calib.nominal.row == 0
+    dz = np.where(lower, expect, 0.0)
+    for pose in ("nominal", "true", "merged"):
+        t0, t1 = getattr(a0.calib, pose).t, getattr(a1.calib, pose).t
+        np.testing.assert_allclose(t1 - t0, np.stack([0 * dz, 0 * dz, dz], 1), atol=1e-12)
+        np.testing.assert_array_equal(getattr(a1.calib, pose).R, getattr(a0.calib, pose).R)
+    np.testing.assert_allclose(a1.calib.kicked_t[:, 2] - a0.calib.kicked_t[:, 2], dz, atol=1e-12)
+    assert a1.rig.lower_z == pytest.approx(a0.rig.lower_z + expect, abs=1e-12)
+    assert a1.drawn["size_shift"] == a0.drawn["size_shift"]
+
+
 def _angle_deg(Ra, Rb):
     return np.degrees(np.arccos(np.clip((np.einsum("kij,kij->k", Ra, Rb) - 1) / 2, -1, 1)))
 

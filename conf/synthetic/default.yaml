@@ -6,7 +6,7 @@ defaults:
   - /cameras@cameras: rig17   # camera ids: the real rig's layout (conf/cameras/)
   - _self_
 
-version: 2              # bump when the generator's output changes for the same config
+version: 3              # bump when the generator's output changes for the same config
 seed: 0                 # with (cohort, animal index) it seeds every random draw
 n_points: 20000         # points per scan after filtering (random subset)
 cohorts:                # name -> number of animals; each cohort has its own calibration
@@ -75,6 +75,7 @@ collection:             # one data collection (semkp/synthetic/collection.py): s
   kick_translation: 0.01         #   and m per axis
   kick_onset: 200                #   from a scan index drawn uniformly below this
   lower_z: 0.015                 # lower rows' height, sd m (how far down the legs they see)
+  lower_z_follow: 1.0            #   set for the herd: follows this share of its mean leg-top height's shift
   box_y: 0.02                    # each end of the background crop, sd m
   depth_clamp_margin: 0.0        # sd m
   noise_scale: 0.15              # depth noise multiplier, sd of its log

@@ -7,7 +7,8 @@ parameter below is drawn once per collection from the config's `collection:` sec
 which names each per-collection parameter and its spread:
 
 - the rig as built: every camera moved by centimetres and degrees from the design
-  (`build_*`), the lower rows' height (`lower_z`, how far down the legs they see), the
+  (`build_*`), the lower rows' height (`lower_z`, how far down the legs they see; set
+  for the herd, `lower_z_follow`), the
   background crop along the race (`box_y`) and the depth threshold of the side cameras
   (`depth_clamp_margin`);
 - its calibration: the merge uses poses off the true ones by a residual of a few mm
@@ -80,6 +81,21 @@ def _lognormal(rng: np.random.Generator, sd: float) -> float:
     return float(np.exp(rng.normal() * sd))
 
 
+def herd_leg_top(a: AnimalRanges) -> float:
+    """Height above the floor (m) of the mean animal's leg tops: the belly line,
+    withers (without hump) minus chest depth (semkp.synthetic.body's landmarks)."""
+    return a.hip_height[0] * a.withers_ratio[0] - a.chest_depth[0]
+
+
+def _raise_row(cal: Calibration, row: int, dz: float) -> Calibration:
+    """The calibration with every camera of `row` moved up by dz (m) in all its poses:
+    designed, built, calibrated and kicked."""
+    up = np.where(cal.nominal.row == row, dz, 0.0)[:, None] * np.array([0.0, 0.0, 1.0])
+    lift = lambda r: dataclasses.replace(r, t=r.t + up)
+    return dataclasses.replace(cal, nominal=lift(cal.nominal), true=lift(cal.true),
+                               merged=lift(cal.merged), kicked_t=cal.kicked_t + up)
+
+
 def draw_collection(g: GeneratorConfig, cohort: str, k: int = 0) -> Collection:
     """Collection k of `cohort` (deterministic for g.seed). Every number is drawn in a
     fixed order whatever the spreads are, so changing one spread leaves the others'
@@ -126,7 +142,14 @@ def draw_collection(g: GeneratorConfig, cohort: str, k: int = 0) -> Collection:
     pf = {f.name: getattr(g.posture, f.name) * _lognormal(rng, c.posture_scale)
           for f in dataclasses.fields(PostureRanges)}
     posture = PostureRanges(**pf)
-    drawn = {"lower_z": rig.lower_z, "box_y": list(rig.box_y),
+    # The crew sets the lower rows for the herd at hand: they follow its mean leg-top
+    # height (a share lower_z_follow of its change). A translation of the design moves
+    # every pose of the camera alike (perturb adds to t), so the draws above stand.
+    follow = c.lower_z_follow * (herd_leg_top(animal) - herd_leg_top(a))
+    if follow:
+        rig = dataclasses.replace(rig, lower_z=rig.lower_z + follow)
+        calib = _raise_row(calib, row=0, dz=follow)
+    drawn = {"lower_z": rig.lower_z, "lower_z_follow": follow, "box_y": list(rig.box_y),
              "depth_clamp_margin": rig.depth_clamp_margin,
              "kicked_cameras": {int(i): int(kick_from[i]) for i in np.flatnonzero(is_kicked)},
              "noise_scale": noise, "hole_scale": holes, "flying_scale": flying,

@@ -93,6 +93,7 @@ class CollectionConfig:
     kick_translation: float
     kick_onset: int
     lower_z: float
+    lower_z_follow: float
     box_y: float
     depth_clamp_margin: float
     noise_scale: float
