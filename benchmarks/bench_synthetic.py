@@ -128,9 +128,13 @@ NOTES = [
     "- The cloud ends a few cm below the leg tops because the lower rows look level "
     "(pitch 0) from z -0.33 and 0.6 m off the flank: the bottom of their 58-degree view "
     "reaches z -0.68 on the flank and about -0.8 on the legs, which stand further in. "
-    "The rig is fixed and animals differ in height (hip 1.14..1.45 m), so where the "
-    "cloud ends relative to the leg tops varies from scan to scan (the per-scan range), "
-    "and each collection's build moves the lower rows by a cm or two more.",
+    "Animals differ in height (hip 1.14..1.45 m), so where the cloud ends relative to "
+    "the leg tops varies from scan to scan (the per-scan range). The crew sets the "
+    "lower rows for the herd at hand: each collection's lower rows follow its herd's "
+    "mean leg-top height (hip height x withers ratio - chest depth; "
+    "collection.lower_z_follow), then its build moves them by a cm or two more. "
+    "(Generator v2 kept them at one height: the training collection's herd, drawn "
+    "with leg tops 8 cm higher, then showed 10.6 cm of leg.)",
     "- Each side camera keeps only its own side of the race: its front end drops depth "
     "beyond the race's centre plane along its calibrated optical axis (a depth threshold "
     "filter, as set when the rig is built). For the level lower rows that plane is the "
@@ -142,11 +146,18 @@ NOTES = [
     "- Strays: flying pixels trail up to 0.6 m behind depth edges along the view ray "
     "(belly and leg silhouettes against the far side), and what survives ROR/SOR stays.",
     "- Not reproduced: the real scan's few strays down to z -1.06 m. Here the lowest "
-    "points lie near z -0.85 (near-side legs seen by the lower rows); a side camera's "
-    "depth threshold at the centre plane stops it from seeing the far legs under the "
-    "belly. The domain-randomised preset (conf/synthetic/randomized.yaml) draws the "
-    "threshold past the centre per collection, which brings such glimpses (and points "
-    "below z -0.9) into some collections.",
+    "points lie near z -0.85 (near-side legs seen by the lower rows): with the depth "
+    "threshold at the centre plane a level lower-row camera at z -0.33 cannot return a "
+    "point below -0.33 - 0.93 tan(29 deg) = -0.85 m, and flying pixels farther down "
+    "the view ray are isolated, so ROR removes them (tried: trails up to 1.2 m instead "
+    "of 0.6 m add no point below the leg tops). The real strays lie low on the far "
+    "side, so the real front end lets some of it through. Opening the lower rows' "
+    "threshold past the centre plane brings such glimpses, but also the far side's "
+    "brisket and belly (measured on 32 + 32 scans: 12 cm past it, lowest points "
+    "-0.87 m on the test collection and the own-side share 98.7 %; 15 cm past it, "
+    "-0.89 m and 98.6 %, against >= 99 %). The domain-randomised preset "
+    "(conf/synthetic/randomized.yaml) draws the threshold past the centre per "
+    "collection, which brings points below z -0.9 into some collections.",
 ]
 
 
@@ -172,6 +183,8 @@ def collections_markdown(g) -> list[str]:
             ("calibration residual (mean translation)", f"{resid(a):.2f} mm", f"{resid(b):.2f} mm"),
             ("kicked cameras (from scan)", str(a.drawn["kicked_cameras"] or "none"),
              str(b.drawn["kicked_cameras"] or "none")),
+            ("lower rows raised for the herd's leg tops", f"{100 * a.drawn['lower_z_follow']:+.1f} cm",
+             f"{100 * b.drawn['lower_z_follow']:+.1f} cm"),
             ("lower rows' height z", f"{a.drawn['lower_z']:.3f} m", f"{b.drawn['lower_z']:.3f} m"),
             ("background crop along y", "%.3f .. %.3f m" % tuple(a.drawn["box_y"]),
              "%.3f .. %.3f m" % tuple(b.drawn["box_y"]))]

@@ -322,6 +322,10 @@ def test_training_with_experiment_robustness_calibrates_runs_faults_and_reports(
     text = (tmp_path / "experiments" / "robustness_cpu_sweep" / "report.md").read_text()
     assert "### Robustness to faults of the rig" in text and "*Paper's claim*" in text
     assert "| drop_keypoint | 2 cameras |" in text and "| dropout | 2 cameras |" in text
+    # summary.json keeps every fault row, so a committed report outlives its run folder
+    summary = json.loads((tmp_path / "experiments" / "robustness_cpu_sweep" / "summary.json").read_text())
+    kept = {(r["fault"], r["severity"]) for r in summary["jobs"][0]["robustness"]}
+    assert kept == {(r["fault"], r["severity"]) for r in res["checkpoints"][0]["rows"]}
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from semkp.report.jobs import CELL_KEY, Job
-from semkp.report.tables import (finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
+from semkp.report.tables import (_robustness_rows, finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
                                  table_rmse, table_sampling)
 
 
@@ -115,5 +115,7 @@ def _summary(jobs: list[Job]) -> dict:
                       "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY, "finetune_cell")
                                   if j.get(k)},
                       "final": j.final,
-                      "curves": {k: {str(e): v for e, v in c.items()} for k, c in j.curves.items() if c}}
+                      "curves": {k: {str(e): v for e, v in c.items()} for k, c in j.curves.items() if c},
+                      # the fault rows too: a committed summary keeps them when the run is gone
+                      **({"robustness": list(rows.values())} if (rows := _robustness_rows(j)) else {})}
                      for j in jobs]}
