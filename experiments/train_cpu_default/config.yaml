@@ -1,4 +1,7 @@
 task_name: train
+sweep_epochs:
+  short: 50
+  long: 150
 tags:
 - dev
 seed: 42
@@ -6,6 +9,8 @@ train: true
 test: true
 torch_threads: auto
 ckpt_path: null
+init_from: null
+freeze: null
 resume: null
 keypoints:
   names:
@@ -26,6 +31,19 @@ target:
   form: reference
   eps: 10.0
 data:
+  _target_: semkp.data.KeypointDataModule
+  _recursive_: false
+  split: ${split}
+  aug: ${aug}
+  target: ${target}
+  keypoints: ${keypoints}
+  batch_size: 4
+  eval_batch_size: null
+  train_points: 8192
+  num_workers: 2
+  seed: ${oc.select:seed,0}
+  pin_memory: false
+  test_curve: 0
   source:
     generator:
       cameras:
@@ -51,7 +69,7 @@ data:
         - 14
         - 15
         - 16
-      version: 2
+      version: 3
       seed: 0
       n_points: 20000
       cohorts:
@@ -162,6 +180,7 @@ data:
         kick_translation: 0.01
         kick_onset: 200
         lower_z: 0.015
+        lower_z_follow: 1.0
         box_y: 0.02
         depth_clamp_margin: 0.0
         noise_scale: 0.15
@@ -207,19 +226,6 @@ data:
     kind: synthetic
     cache_dir: null
     n_jobs: 2
-  _target_: semkp.data.KeypointDataModule
-  _recursive_: false
-  split: ${split}
-  aug: ${aug}
-  target: ${target}
-  keypoints: ${keypoints}
-  batch_size: 4
-  eval_batch_size: null
-  train_points: 8192
-  num_workers: 2
-  seed: ${oc.select:seed,0}
-  pin_memory: false
-  test_curve: 0
 split:
   n_train: null
   val_fraction: 0.1
@@ -244,6 +250,15 @@ aug:
   shear_forward:
     enabled: true
     theta_sigma: 0.15707963267948966
+  strays:
+    enabled: false
+    max_share: 0.01
+  cut:
+    enabled: false
+    prob: 0.5
+    depth:
+    - 0.0
+    - 0.3
 backbone:
   _target_: semkp.models.PointNet2
   out_channels: 6
@@ -289,7 +304,7 @@ backbone:
   - 128
   dropout: 0.5
   width: 0.5
-  activation: sigmoid
+  output_activation: sigmoid
   xyz_features: false
   fps: auto
   search: cpu
@@ -314,6 +329,8 @@ model:
   pck_cm:
   - 5.0
   - 10.0
+  refine_radius: 0.03
+  scheduler_interval: epoch
 callbacks:
   model_checkpoint:
     _target_: lightning.pytorch.callbacks.ModelCheckpoint
