@@ -163,13 +163,13 @@ NOTES = [
 
 EXTRA_NOTES = [
     "",
-    "## Where it does not match yet (measured 2026-12-16; open in issue 12)",
-    "",
-    "- The training collection misses the coverage bounds: over its 274 scans (`python -m semkp.realism input=CACHE/<digest>/train`) the leg-top height minus the 1st percentile of z is 10.6 (-3.8..29.9) cm and 1.20 % of the points lie more than 10 cm below the leg tops; the test collection (136 scans) has 4.2 cm and 0.46 %. Its animals are drawn 3.3 % taller (hip height) and its lower rows sit 1 cm lower, so its cameras see ~6 cm more leg: with a rig fixed in height, where the cloud ends follows the herd's height. A rig built for its herd (lower rows' height following the collection's mean hip height) and lower rows 0.5 m from the flank (docs/RIG.md's near end; they would then also stop at z ~ -0.06 like the real ones instead of +0.15) are the next changes to try.",
-    "- 4 % of the keypoints lie more than 2 cm from the seen surface (max 9.7 cm, leg tops of short animals that the level lower rows no longer see): after 6 draws the best animal is kept, so those annotations sit on the nearest seen point, up to 10 cm off.",
-    "- No strays below z -0.9 m in the default (the real scan has some down to -1.06).",
-    "- Registration error p95 8.3 mm against the real ~7 mm; bounding box y 1.53 m and z 1.05 m against the real 1.68 and 1.35 m (the real scan keeps more of the head, the rump and the strays).",
-    "- One scan costs 0.99 s of one core here (measured under load; 0.52 s for generator v1): more animals are drawn again because their leg tops are not seen."
+    '## Where it stands (measured 2026-12-18; issue 12 still open)',
+    '',
+    "- Both collections now meet the coverage bounds over all their scans (`experiments/synthetic/collections/`: train 274 scans 4.6 cm and 0.52 %, test 136 scans 4.9 cm and 0.52 %; generator v2's training collection had 10.6 cm and 1.20 %, because its rows stayed at one height for a herd whose leg tops were drawn 8 cm higher).",
+    '- 5 % of the keypoints lie more than 2 cm from the seen surface (max 8.7 cm, leg tops of short animals that the level lower rows no longer see): after 6 draws the best animal is kept, so those annotations sit on the nearest seen point, up to 9 cm off.',
+    '- No strays below z -0.9 m in the default (the real scan has some down to -1.06); see the last mechanism above for why, and what opening the threshold costs.',
+    '- Registration error p95 8.4 mm against the real ~7 mm; bounding box y 1.53 m and z 1.07 m against the real 1.68 and 1.35 m (the real scan keeps more of the head, the rump and the strays).',
+    '- The default data set takes about 19 min to generate with 2 jobs (estimated from 15 scans while a training job shared the cores; 34.7 min measured with 1 job beside a training job); the 15 min target is not shown on a quiet machine. One scan costs 0.63 s of one core.',
 ]
 
 
