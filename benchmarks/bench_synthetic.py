@@ -169,7 +169,7 @@ EXTRA_NOTES = [
     '- 5 % of the keypoints lie more than 2 cm from the seen surface (max 8.7 cm, leg tops of short animals that the level lower rows no longer see): after 6 draws the best animal is kept, so those annotations sit on the nearest seen point, up to 9 cm off.',
     '- No strays below z -0.9 m in the default (the real scan has some down to -1.06); see the last mechanism above for why, and what opening the threshold costs.',
     '- Registration error p95 8.4 mm against the real ~7 mm; bounding box y 1.53 m and z 1.07 m against the real 1.68 and 1.35 m (the real scan keeps more of the head, the rump and the strays).',
-    '- The default data set takes about 19 min to generate with 2 jobs (estimated from 15 scans while a training job shared the cores; 34.7 min measured with 1 job beside a training job); the 15 min target is not shown on a quiet machine. One scan costs 0.63 s of one core.',
+    '- Speed: the whole default data set generates in 10.9 min with 2 jobs on the quiet machine (`benchmarks/bench_synthetic.py --full`, 2026-12-18; target <= 15 min); one scan costs 0.63-0.68 s of one core.',
 ]
 
 
