@@ -54,8 +54,8 @@ from semkp.report.document import _focus, _live, _summary, code_versions, experi
 from semkp.report.figures import _line_key, finetune_figure, loss_figure
 from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, CURVES, SPLIT_ORDER, Job
 from semkp.report.reading import (_epochs_of, _error_line, _expected_overrides, _float, _read_yaml, derive_cell,
-                                  read_csv_metrics, read_job, read_sweep, read_sweeps, read_tensorboard)
-from semkp.report.tables import (PAPER_HEAT_DROP, PAPER_TABLE_I, PAPER_TABLE_II, _finetune_curves, _robustness_rows,
+                                  read_csv_metrics, read_job, read_robustness_rows, read_sweep, read_sweeps, read_tensorboard)
+from semkp.report.tables import (PAPER_HEAT_DROP, PAPER_TABLE_I, PAPER_TABLE_II, _finetune_curves,
                                  _shared_overrides, annotations_matched, finetune_cell, table_ablation, table_finetune,
                                  table_jobs, table_rmse, table_robustness, table_sampling)
 

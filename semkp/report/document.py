@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from semkp.report.jobs import CELL_KEY, Job
-from semkp.report.tables import (_robustness_rows, finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
+from semkp.report.tables import (finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
                                  table_rmse, table_sampling)
 
 
@@ -59,7 +59,7 @@ def _focus(jobs: list[Job]) -> dict[str, list[Job]]:
         out["sampling_study"] = of_task("sampling_study")
     if "ablation_aug" in tasks or (not out and len(augs) > 1):
         out["ablation_aug"] = of_task("ablation_aug")
-    if "robustness" in tasks or any((j.dir / "robustness" / "robustness.json").is_file() for j in jobs):
+    if "robustness" in tasks or any(j.robustness for j in jobs):
         out["robustness"] = of_task("robustness")
     if "finetune_study" in tasks or any(finetune_cell(j) for j in jobs):
         out["finetune_study"] = [j for j in jobs if finetune_cell(j)]
@@ -117,5 +117,5 @@ def _summary(jobs: list[Job]) -> dict:
                       "final": j.final,
                       "curves": {k: {str(e): v for e, v in c.items()} for k, c in j.curves.items() if c},
                       # the fault rows too: a committed summary keeps them when the run is gone
-                      **({"robustness": list(rows.values())} if (rows := _robustness_rows(j)) else {})}
+                      **({"robustness": list(j.robustness.values())} if j.robustness else {})}
                      for j in jobs]}

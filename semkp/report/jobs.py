@@ -27,6 +27,8 @@ class Job:
     error: str = ""
     final: dict[str, float] = field(default_factory=dict)   # test/..., val/kp_rmse_best, ...
     curves: dict[str, dict[int, float]] = field(default_factory=dict)  # key -> {epoch: value}
+    # (fault, severity) -> row of RUN/robustness/robustness.json (+ the threshold); {} if none
+    robustness: dict[tuple[str, str], dict] = field(default_factory=dict)
 
     @property
     def seed(self):

@@ -2,6 +2,8 @@
 events, status.json), the jobs never started (multirun.yaml), several sweeps as one."""
 from __future__ import annotations
 
+import json
+
 import csv
 import math
 from pathlib import Path
@@ -82,6 +84,17 @@ def _error_line(job_dir: Path) -> str:
     return ""
 
 
+def read_robustness_rows(path: Path) -> dict[tuple[str, str], dict]:
+    """(fault, severity) -> row of a semkp.robustness robustness.json ({} if absent or
+    unreadable); each row also carries the checkpoint's low-confidence threshold."""
+    try:
+        data = json.loads(path.read_text())
+        ck = data["checkpoints"][0]
+        return {(r["fault"], r["severity"]): {**r, "threshold": ck.get("threshold")} for r in ck["rows"]}
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return {}
+
+
 def read_job(job_dir: Path) -> Job:
     hydra_dir = job_dir / ".hydra"
     overrides = _read_yaml(hydra_dir / "overrides.yaml") or []
@@ -93,7 +106,8 @@ def read_job(job_dir: Path) -> Job:
     num = int(job_dir.name) if job_dir.name.isdigit() else -1
     if config.get("finetune_cell") is not None:  # experiment=finetune_study: a plain key, not a group
         choices.setdefault("finetune_cell", str(config["finetune_cell"]))
-    job = Job(job_dir, num, [str(o) for o in overrides], choices, config)
+    job = Job(job_dir, num, [str(o) for o in overrides], choices, config,
+              robustness=read_robustness_rows(job_dir / "robustness" / "robustness.json"))
     if (job_dir / "csv" / "metrics.csv").is_file():
         job.curves, job.final = read_csv_metrics(job_dir / "csv" / "metrics.csv")
     elif any((job_dir / "tensorboard").rglob("events.out.tfevents.*")):

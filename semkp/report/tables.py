@@ -2,8 +2,6 @@
 Table II (sampling_study), the ablation (aug), robustness, fine-tuning, and every job."""
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from semkp.report.cells import _epochs, _order, _select, cell_text
@@ -83,23 +81,12 @@ def table_ablation(jobs: list[Job]) -> str:
     return "\n\n".join(out)
 
 
-def _robustness_rows(job: Job) -> dict[tuple[str, str], dict]:
-    """(fault, severity) -> row of the job's RUN/robustness/robustness.json ({} if none);
-    each row also carries the checkpoint's low-confidence threshold."""
-    try:
-        data = json.loads((job.dir / "robustness" / "robustness.json").read_text())
-        ck = data["checkpoints"][0]
-        return {(r["fault"], r["severity"]): {**r, "threshold": ck.get("threshold")} for r in ck["rows"]}
-    except (OSError, ValueError, KeyError, IndexError, TypeError):
-        return {}
-
-
 def table_robustness(jobs: list[Job]) -> str:
     """Per backbone: each fault's affected RMSE (x its clean RMSE), flagged share and
     AUROC per aug (mean over a cell's seeds), then the paper's heat claim."""
     backbones = _order({j.get("backbone") for j in jobs}, list(BACKBONE_NAMES))
     augs = _order({j.get("aug") for j in jobs}, AUG_ORDER)
-    rows_of = {j.label: _robustness_rows(j) for j in jobs if j.status == "ok"}
+    rows_of = {j.label: j.robustness for j in jobs if j.status == "ok"}
     mean = lambda vs: float(np.mean(vs)) if vs else None
     fmt = lambda v, d=2: "" if v is None else f"{v:.{d}f}"
     out = ["### Robustness to faults of the rig\n\n"
