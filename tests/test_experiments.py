@@ -36,7 +36,7 @@ SWEEPS = {
     "ablation_aug": {"backbone": "pointnet2,kpconv",
                      "aug": "none,calibration,dropout,scale,flip,shear_forward,shear_sideway,all"},
     "table_rmse": {"backbone": "pointnet2,kpconv",
-                   "experiment/table_rmse_cell": "none_50,all_50,all_150"},
+                   "experiment/table_rmse_cell": "none_50,all_50,all_150,none_150"},
     "sampling_study": {"backbone": "pointnet2,kpconv", "split": "n200,n100,n50", "aug": "all,none"},
 }
 
@@ -77,7 +77,7 @@ def test_experiment_composes_as_a_multirun_of_the_papers_cells(name):
 def test_cpu_sweep_preset_and_seeds_option():
     cfg = _compose(["experiment=ablation_aug", "preset=cpu_sweep", "seeds=3"])
     assert cfg.hydra.sweeper.params.seed == "1,2,3"
-    assert cfg.trainer.max_epochs == 30 and cfg.data.train_points == 8192
+    assert cfg.trainer.max_epochs == 15 and cfg.data.train_points == 8192
     assert cfg.optim.optimizer._target_ == "torch.optim.AdamW"
     assert cfg.hydra.runtime.choices.preset_backbone == "cpu_sweep_pointnet2"
     assert list(cfg.backbone.npoint) == [1024, 256, 64, 16] and cfg.backbone.width == 0.5
@@ -86,7 +86,8 @@ def test_cpu_sweep_preset_and_seeds_option():
 
 
 @pytest.mark.parametrize("cell, aug, epochs, cpu_epochs", [
-    ("none_50", "none", 50, 30), ("all_50", "all", 50, 30), ("all_150", "all", 150, 90)])
+    ("none_50", "none", 50, 15), ("all_50", "all", 50, 15), ("all_150", "all", 150, 45),
+    ("none_150", "none", 150, 45)])
 def test_table_rmse_cells(cell, aug, epochs, cpu_epochs):
     over = ["experiment=table_rmse", f"experiment/table_rmse_cell={cell}"]
     cfg = _compose(over)
@@ -247,6 +248,28 @@ def test_report_of_two_sweeps_builds_table_one_from_the_ablation_and_the_long_co
     assert "Columns filled by the runs of `ablation`" in text
     assert "| ablation/1 |" in text and "| all_150/0 |" in text   # every job listed, flip too
     assert (out / "loss_curves.png").stat().st_size > 10_000
+
+
+def test_table_one_fourth_column_is_no_augmentation_at_the_long_schedule(tmp_path, capsys):
+    """none_150 (the control the paper lacks) comes last; an ablation-style job at the long
+    epochs with aug=none fills it too (derive_cell)."""
+    abl, long_ = tmp_path / "multiruns" / "ablation", tmp_path / "multiruns" / "long"
+    for i, (aug, rmse) in enumerate([("none", 9.0), ("all", 7.0)]):
+        _fake_job(abl / str(i), "ablation_aug", {"backbone": "pointnet2", "aug": aug},
+                  [f"aug={aug}", "backbone=pointnet2"], 15, "${oc.select:sweep_epochs.short,50}", rmse,
+                  sweep_epochs=(15, 45))
+    for i, (cell, rmse) in enumerate([("none_150", 8.0), ("all_150", 6.5)]):
+        _fake_job(long_ / str(i), "table_rmse",
+                  {"backbone": "pointnet2", "aug": cell.split("_")[0], "experiment/table_rmse_cell": cell},
+                  [f"experiment/table_rmse_cell={cell}", "backbone=pointnet2"], 45,
+                  "${oc.select:sweep_epochs.long,150}", rmse, sweep_epochs=(15, 45))
+    assert report_main([str(abl), str(long_), f"experiments={tmp_path / 'exp'}"]) == 0, capsys.readouterr().err
+    text = (tmp_path / "exp" / "table_rmse_cpu_sweep" / "report.md").read_text()
+    assert ("no augmentation, 15 epochs | augmentation, 15 epochs | augmentation, 45 epochs | "
+            "no augmentation, 45 epochs") in text
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ |"))
+    assert row == "| PointNet++ | 9.00 | 7.00 | 6.50 | 8.00 |"
+    assert "| *7.02* | *5.76* | *5.60* |  |" in text      # the paper has no fourth column
     # a single ablation sweep makes no Table I of its own
     write_report(abl, name="abl", experiments_dir=None)
     alone = (abl / "report" / "report.md").read_text()

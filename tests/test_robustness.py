@@ -283,7 +283,7 @@ def test_experiment_robustness_composes_as_the_issues_sweep():
     cfg = _train_cfg("experiment=robustness", "preset=cpu_sweep")
     params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True)
     assert params == {"seed": "1", "backbone": "pointnet2,kpconv", "aug": "none,dropout,calibration,all"}
-    assert cfg.task_name == "robustness" and cfg.trainer.max_epochs == 30
+    assert cfg.task_name == "robustness" and cfg.trainer.max_epochs == 15
     rob = cfg.robustness
     assert rob.calibrate and rob.evaluate and rob.faults == "all"
     assert list(rob.cameras.top) == [9] and list(rob.cameras.right_upper) == [4, 10, 11, 12]

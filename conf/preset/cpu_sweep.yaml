@@ -1,23 +1,23 @@
 # @package _global_
 # The paper's sweeps (conf/experiment/) reduced for a 2-core CPU: `preset=cpu` (AdamW
 # with a cosine schedule, batch 4, 8192 points drawn per training scan, the smaller
-# backbones of conf/preset_backbone/cpu_sweep_<backbone>.yaml) with 30 epochs where the
-# paper has 50 and 90 where it has 150. Validation and test still use every point.
+# backbones of conf/preset_backbone/cpu_sweep_<backbone>.yaml) with 15 epochs where the
+# paper has 50 and 45 where it has 150 (the paper's 1 : 3). Validation and test still
+# use every point.
 #
-# Why 30: sampling_study on one backbone (6 jobs) must finish in an hour here. Measured
-# (PointNet++, quiet machine): 0.24 s per training step of 4 scans, 1.3 s to validate
-# 27 scans, ~15 s per job to start and test 136 scans; so 6 jobs x 30 epochs of
-# 200/100/50 scans take ~27 min, ~40 min with another job sharing the cores. 40 epochs
-# (`preset=cpu`, 6.5 cm on the full cohort) would be ~35 / ~52 min. The same numbers put
-# ablation_aug at ~65 min and table_rmse at ~40 min per backbone (KPConv: see
-# experiments/README.md).
+# Why 15 (30 until 2026-12-18): every sweep of one backbone must finish in 90 min here
+# with 3 seeds on the cells that carry the paper's claims. The largest is table_rmse's
+# two long columns x 3 seeds = 6 jobs of 3x the short schedule, i.e. 18 short jobs; a
+# 30-epoch job took ~10 min (PointNet++) and ~20 min (KPConv) on the 2-core machine,
+# so 18 of them were 3 / 6 h. At 15 epochs PointNet++ fits (~5 min a short job).
+# What it costs in accuracy: experiments/RESULTS.md ("The shorter cpu_sweep").
 defaults:
   - cpu
   - _self_
 
 sweep_epochs:
-  short: 30      # the paper's 50
-  long: 90       # the paper's 150 (Table I's last column)
+  short: 15      # the paper's 50
+  long: 45       # the paper's 150 (Table I's last two columns)
 trainer:
   max_epochs: ${sweep_epochs.short}
 model:

@@ -29,7 +29,7 @@ overwrite each other).
 Several DIRs make one report (written to DIR1/../report_NAME/): seeds or cells added
 later in another multirun, or Table I from an ablation_aug sweep (its aug=none and
 aug=all jobs are table_rmse's none_50 and all_50 runs) plus a table_rmse sweep of the
-150-epoch column alone (`experiment/table_rmse_cell=all_150`).
+150-epoch columns alone (`experiment/table_rmse_cell=all_150,none_150`).
 
 Where the code is (semkp/report/):
 

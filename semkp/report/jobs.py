@@ -8,7 +8,7 @@ from pathlib import Path
 BACKBONE_NAMES = {"pointnet2": "PointNet++", "kpconv": "KPConv"}
 AUG_ORDER = ["none", "calibration", "dropout", "scale", "flip", "shear_forward", "shear_sideway", "all"]
 SPLIT_ORDER = ["full", "n200", "n100", "n50"]
-CELL_ORDER = ["none_50", "all_50", "all_150"]
+CELL_ORDER = ["none_50", "all_50", "all_150", "none_150"]
 CELL_KEY = "experiment/table_rmse_cell"
 CURVES = ("train/loss", "val/loss", "val/kp_rmse", "test_curve/loss")
 

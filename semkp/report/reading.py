@@ -197,7 +197,8 @@ def derive_cell(job: Job) -> str | None:
     """The Table I column a job of another sweep fills, from its aug and epochs: an
     ablation_aug job with aug=none (all) at the sweep's short epochs is the very run
     of table_rmse's none_50 (all_50) cell (the composed configs differ only in
-    task_name and tags). None when it fills no column."""
+    task_name and tags), and one at the long epochs is none_150 (all_150). None when
+    it fills no column."""
     aug = job.get("aug")
     epochs = _epochs_of(job)
     if aug not in ("none", "all") or epochs is None:
@@ -206,8 +207,8 @@ def derive_cell(job: Job) -> str | None:
     short, long_ = lengths.get("short", 50), lengths.get("long", 150)
     if epochs == short:
         return f"{aug}_50"
-    if epochs == long_ and aug == "all":
-        return "all_150"
+    if epochs == long_:
+        return f"{aug}_150"
     return None
 
 
