@@ -22,7 +22,7 @@ defaults:
 
 task_name: train
 sweep_epochs:         # epochs of the paper's sweeps (conf/experiment/): its 50 and 150;
-  short: 50           # preset=cpu_sweep shortens them (30, 90); semkp.report reads them
+  short: 50           # preset=cpu_sweep shortens them (15, 45); semkp.report reads them
   long: 150
 tags: [dev]
 seed: 42

@@ -341,3 +341,39 @@ def test_report_says_when_jobs_ran_different_code(tmp_path):
     shutil.rmtree(sweep / "2")
     write_report(sweep, name="t", experiments_dir=None)
     assert "Code: every recorded job ran `aaaaaaaaaa, sources aaaaaaaaaa`." in (sweep / "report" / "report.md").read_text()
+
+
+def test_a_committed_report_merges_with_new_runs_after_its_folders_are_gone(tmp_path, capsys):
+    """summary.json keeps what the tables read: the ablation's jobs, read back from the
+    committed report, fill Table I beside a new long-column sweep exactly as their folders did."""
+    import shutil
+    abl, long_ = tmp_path / "multiruns" / "ablation", tmp_path / "multiruns" / "long"
+    for i, (aug, rmse) in enumerate([("none", 9.0), ("all", 7.0)]):
+        _fake_job(abl / str(i), "ablation_aug", {"backbone": "pointnet2", "aug": aug},
+                  [f"aug={aug}", "backbone=pointnet2"], 15, "${oc.select:sweep_epochs.short,50}", rmse,
+                  sweep_epochs=(15, 45), code="ab")
+    _fake_job(long_ / "0", "table_rmse",
+              {"backbone": "pointnet2", "aug": "all", "experiment/table_rmse_cell": "all_150"},
+              ["experiment/table_rmse_cell=all_150", "backbone=pointnet2"], 45,
+              "${oc.select:sweep_epochs.long,150}", 6.5, sweep_epochs=(15, 45))
+    direct = tmp_path / "direct"
+    assert report_main([str(abl), str(long_), f"experiments={direct}"]) == 0, capsys.readouterr().err
+    exp = tmp_path / "exp"
+    assert report_main([str(abl), f"experiments={exp}"]) == 0   # the ablation's committed report
+    shutil.rmtree(abl)                                          # ... and its run folders gone
+    committed = exp / "ablation_aug_cpu_sweep"
+    merged = tmp_path / "merged"
+    assert report_main([str(committed), str(long_), f"experiments={merged}"]) == 0, capsys.readouterr().err
+    text = (merged / "table_rmse_cpu_sweep" / "report.md").read_text()
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ |"))
+    assert row == "| PointNet++ | 9.00 | 7.00 | 6.50 |"
+    assert "no augmentation, 15 epochs | augmentation, 15 epochs | augmentation, 45 epochs" in text
+    assert "| ablation_aug_cpu_sweep/0 |" in text and "ab" * 5 in text   # labels and code survive
+    # the summary.json file itself is an input too, and a bad one is one clear error
+    assert report_main([str(committed / "summary.json"), f"experiments={tmp_path / 'again'}"]) == 0
+    assert (tmp_path / "again" / "ablation_aug_cpu_sweep" / "report.md").read_text().count("| none |") == 1
+    bad = tmp_path / "bad" / "summary.json"
+    bad.parent.mkdir()
+    bad.write_text('{"rows": 1}')
+    assert report_main([str(bad)]) == 1
+    assert "not a summary.json of semkp.report" in capsys.readouterr().err

@@ -18,7 +18,17 @@ by semkp.train at the end of every run). Writes DIR/report/ and experiments/NAME
 - `loss_curves.png`: train (dashed) and validation (solid) loss per epoch, log scale, one
   line per setting (augmentation), one panel per backbone; the test loss of the final
   model is a star at its last epoch (the test cohort is evaluated once, after fitting);
-- `summary.json`: the same numbers for scripts.
+- `summary.json`: the same numbers for scripts, and enough of each job (its choices,
+  kept config, metrics, curves, fault rows) to rebuild the tables without the run folder.
+
+A DIR may also be a committed report (`experiments/NAME/`, or its `summary.json`): its
+jobs join the others as if their folders were still there, so seeds or cells run in a
+later session merge with runs whose folders are gone. Such a report is written to
+experiments/NAME/ alone.
+
+Each table whose cells hold several seeds is followed by the differences the paper's
+claims rest on (augmentation against none, 150 epochs against 50, 50 scans against
+200), each with Welch's t-test over the seeds (`compare.py`).
 
 Several seeds per cell are shown as mean +- sd (n) and a shaded band (min..max). A cell
 whose jobs all failed reads FAILED, one never started MISSING: never a silent gap.
@@ -38,6 +48,8 @@ Where the code is (semkp/report/):
 - `reading.py`: finding and reading the jobs of a multirun folder (configs, metrics.csv or
   TensorBoard events, status.json, multirun.yaml's jobs never started), several as one
   (`read_sweep`, `read_sweeps`, `derive_cell`);
+- `compare.py`: the difference of two cells against the seed spread (`difference`,
+  Welch's t-test) and its table (`table_differences`);
 - `cells.py`: a table cell's number (`cell_text`: mean ± sd, FAILED / MISSING) and picking
   and ordering a cell's jobs;
 - `tables.py`: the markdown tables (`table_rmse`, `table_sampling`, `table_ablation`,

@@ -9,7 +9,7 @@ from pathlib import Path
 from semkp.errors import SemkpError
 from semkp.report.document import _focus, _summary, experiment_name, plotted_jobs, render
 from semkp.report.figures import finetune_figure, loss_figure
-from semkp.report.reading import read_sweeps
+from semkp.report.reading import read_sweeps, summary_of
 
 
 def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = None,
@@ -24,6 +24,8 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
     if not dirs:
         raise SemkpError("no multirun directory given", ".")
     jobs = read_sweeps(dirs)
+    if name is None and len(dirs) == 1 and summary_of(dirs[0]) and not any(j.task for j in jobs):
+        name = summary_of(dirs[0]).parent.name  # a summary from before it kept task names: its report's
     if name is None:
         if len(dirs) == 1:
             name = experiment_name(jobs, dirs[0])
@@ -35,8 +37,12 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
                                        for d in dirs))  # the same experiment's reruns: its name
     text = render(jobs, dirs, name)
     summary = json.dumps(_summary(jobs), indent=1)
-    here = dirs[0] / "report" if len(dirs) == 1 else dirs[0].parent / f"report_{name}"
-    outs = [here] + ([Path(experiments_dir) / name] if experiments_dir else [])
+    from_summary = any(summary_of(d) for d in dirs)  # a committed report among the inputs
+    here = dirs[0] / "report" if len(dirs) == 1 and not from_summary else \
+        (dirs[0] if dirs[0].is_dir() else dirs[0].parent).parent / f"report_{name}"
+    # a report rebuilt from committed summaries goes to experiments/ alone (when given)
+    outs = ([] if from_summary and experiments_dir else [here]) + \
+        ([Path(experiments_dir) / name] if experiments_dir else [])
     written = []
     for out in outs:
         out.mkdir(parents=True, exist_ok=True)
@@ -55,7 +61,8 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: python -m semkp.report MULTIRUN_DIR [MULTIRUN_DIR ...] [name=NAME] [experiments=PATH|none]"
+    usage = ("usage: python -m semkp.report MULTIRUN_DIR|REPORT_DIR|summary.json [...] [name=NAME] "
+             "[experiments=PATH|none]")
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
     dirs = [a for a in argv if "=" not in a]
     if not dirs or set(opts) - {"name", "experiments"} or "-h" in argv or "--help" in argv:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from semkp.report.jobs import CELL_KEY, Job
+from semkp.report.cells import _order
+from semkp.report.compare import SAMPLING_PAIRS, TABLE_I_PAIRS, ablation_pairs, table_differences
+from semkp.report.jobs import AUG_ORDER, CELL_KEY, Job
 from semkp.report.tables import (finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
                                  table_rmse, table_sampling)
 
@@ -88,16 +90,20 @@ def render(jobs: list[Job], sweep_dirs: list[Path], name: str) -> str:
             parts.append("Columns filled by the runs of " + ", ".join(f"`{b}`" for b in borrowed)
                          + " (same configuration as the table_rmse cell, task_name and tags aside); "
                          "the Jobs table names each job's sweep.")
+        parts.append(table_differences(focus["table_rmse"], TABLE_I_PAIRS, "test/kp_rmse", unit="cm"))
     if "sampling_study" in focus:
         parts.append(table_sampling(focus["sampling_study"]))
+        parts.append(table_differences(focus["sampling_study"], SAMPLING_PAIRS, "test/loss", 1e3, "x 10^-3"))
     if "ablation_aug" in focus:
         parts.append(table_ablation(focus["ablation_aug"]))
+        augs = _order({j.get("aug") for j in focus["ablation_aug"]} - {None}, AUG_ORDER)
+        parts.append(table_differences(focus["ablation_aug"], ablation_pairs(augs), "test/kp_rmse", unit="cm"))
     if "robustness" in focus:
         parts.append(table_robustness(focus["robustness"]))
     if "finetune_study" in focus:
         parts.append(table_finetune(focus["finetune_study"]))
     parts.append(table_jobs(jobs))
-    return "\n\n".join(parts) + "\n"
+    return "\n\n".join(p for p in parts if p) + "\n"
 
 
 def plotted_jobs(jobs: list[Job]) -> list[Job]:
@@ -109,9 +115,23 @@ def plotted_jobs(jobs: list[Job]) -> list[Job]:
     return _live(jobs)
 
 
+def _kept_config(job: Job) -> dict:
+    """The part of a job's config the tables read (task, seed, epochs as run, the sweep's
+    epoch lengths, the split's size, the test curve), resolved: enough for semkp.report
+    to rebuild its tables from summary.json when the run folder is gone."""
+    from semkp.report.reading import _epochs_of
+    c = job.config
+    kept = {"task_name": c.get("task_name"), "seed": c.get("seed"), "tags": c.get("tags"),
+            "trainer": {"max_epochs": _epochs_of(job)}, "sweep_epochs": c.get("sweep_epochs"),
+            "split": {"n_train": (c.get("split") or {}).get("n_train")},
+            "data": {"test_curve": (c.get("data") or {}).get("test_curve")},
+            "finetune_cell": c.get("finetune_cell")}
+    return {k: v for k, v in kept.items() if v is not None}
+
+
 def _summary(jobs: list[Job]) -> dict:
     return {"jobs": [{"num": j.num, "sweep": j.sweep, "dir": str(j.dir), "overrides": j.overrides, "status": j.status,
-                      "error": j.error, "seed": j.seed,
+                      "error": j.error, "seed": j.seed, "config": _kept_config(j), "code": j.code,
                       "choices": {k: j.get(k) for k in ("backbone", "aug", "split", "preset", CELL_KEY, "finetune_cell")
                                   if j.get(k)},
                       "final": j.final,

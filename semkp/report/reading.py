@@ -150,9 +150,53 @@ def _expected_overrides(sweep_dir: Path) -> list[list[str]] | None:
         return None
 
 
+def summary_of(path: Path) -> Path | None:
+    """The summary.json a report input stands for: the file itself, or a folder that holds
+    one and no job folders (a committed report, experiments/NAME/); else None."""
+    if path.is_file() and path.name.endswith(".json"):
+        return path
+    if path.is_dir() and (path / "summary.json").is_file() and not any(
+            d.is_dir() and (d / ".hydra").is_dir() for d in path.iterdir()):
+        return path / "summary.json"
+    return None
+
+
+def read_summary(path: Path) -> list[Job]:
+    """The jobs of a report's summary.json, as Jobs again: so a committed report can be
+    merged with new runs (more seeds, other cells) after its run folders are gone.
+    Summaries written before 2026-12-18 lack each job's kept config: its seed comes from
+    the job, its epochs from the length of its validation curve."""
+    try:
+        data = json.loads(path.read_text())
+        rows = data["jobs"]
+        if not isinstance(rows, list):
+            raise TypeError
+    except (OSError, ValueError, KeyError, TypeError):
+        raise SemkpError("not a summary.json of semkp.report (no list of jobs)", path) from None
+    jobs = []
+    for r in rows:
+        curves = {k: {int(e): float(v) for e, v in c.items()} for k, c in (r.get("curves") or {}).items()}
+        config = dict(r.get("config") or {})
+        config.setdefault("seed", r.get("seed"))
+        if "trainer" not in config and curves.get("val/loss"):
+            config["trainer"] = {"max_epochs": len(curves["val/loss"])}
+        robustness = {(row["fault"], row["severity"]): row for row in r.get("robustness") or []}
+        job = Job(Path(r.get("dir", path.parent)), int(r.get("num", -1)), [str(o) for o in r.get("overrides") or []],
+                  {k: str(v) for k, v in (r.get("choices") or {}).items()}, config,
+                  status=str(r.get("status", "failed")), sweep=str(r.get("sweep") or ""),
+                  code=r.get("code") or {}, error=str(r.get("error") or ""),
+                  final={k: float(v) for k, v in (r.get("final") or {}).items() if _float(v) is not None},
+                  curves=curves, robustness=robustness)
+        jobs.append(job)
+    return jobs
+
+
 def read_sweep(sweep_dir: str | Path) -> list[Job]:
-    """Every job of the multirun in `sweep_dir`, the ones never started as `missing`."""
+    """Every job of the multirun in `sweep_dir`, the ones never started as `missing`; a
+    summary.json (or a report folder holding one) gives the jobs it recorded."""
     sweep_dir = Path(sweep_dir)
+    if (summary := summary_of(sweep_dir)) is not None:
+        return read_summary(summary)
     if not sweep_dir.is_dir():
         raise SemkpError("not a directory", sweep_dir)
     dirs = sorted((d for d in sweep_dir.iterdir() if d.is_dir() and (d / ".hydra").is_dir()),
@@ -219,15 +263,17 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
     first two columns can come from an ablation_aug sweep, and only the 150-epoch
     column needs its own runs."""
     dirs = [Path(d) for d in sweep_dirs]
-    if len({d.name for d in dirs}) != len(dirs):  # job labels are <folder name>/<job>
+    # a summary.json is labelled by its folder (experiments/NAME/summary.json -> NAME)
+    label = lambda d: d.parent.name if d.is_file() else d.name
+    if len({label(d) for d in dirs}) != len(dirs):  # job labels are <folder name>/<job>
         raise SemkpError("two multirun directories have the same folder name (or one is "
                          "named twice); the report labels jobs by it", dirs[0])
     jobs: list[Job] = []
     for d in dirs:
         sweep_jobs = read_sweep(d)
         if len(dirs) > 1:
-            for j in sweep_jobs:
-                j.sweep = d.name
+            for j in sweep_jobs:  # a summary of several sweeps keeps its own labels
+                j.sweep = f"{label(d)}/{j.sweep}" if summary_of(d) and j.sweep else label(d)
         jobs += sweep_jobs
     if len(dirs) > 1:  # a rerun of a failed job (same overrides) in a later sweep replaces it
         ok = {frozenset(j.overrides) for j in jobs if j.status == "ok"}
