@@ -50,3 +50,12 @@ def test_table_of_differences_per_backbone_and_pair():
     assert rows == ["| PointNet++ | augmentation, short schedule (all_50 - none_50) | 2.00 ± 1.00 (n=3) | "
                     "5.00 ± 1.00 (n=3) | +3.00 | 0.021 | no | exceeds the seed spread |"]
     assert table_differences(jobs, TABLE_I_PAIRS[1:], "test/kp_rmse") == ""   # no pair has both cells
+
+
+def test_a_partly_done_cell_names_its_failed_running_and_unstarted_seeds():
+    from semkp.report.cells import cell_text
+    jobs = [_job(0, "all_150", 6.0), _job(1, "all_150", 0.0, status="incomplete"),
+            _job(2, "all_150", 0.0, status="missing"), _job(3, "all_150", 0.0, status="failed")]
+    assert cell_text(jobs, "test/kp_rmse") == "6.00 (1 of 4 FAILED, 1 of 4 incomplete, 1 of 4 not run)"
+    assert cell_text(jobs[:1] + jobs[3:], "test/kp_rmse") == "6.00 (1 of 2 FAILED)"
+    assert cell_text(jobs[2:3], "test/kp_rmse") == "MISSING"

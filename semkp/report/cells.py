@@ -18,7 +18,8 @@ def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
 
 
 def cell_text(jobs: list[Job], key: str, scale: float = 1.0, digits: int = 2) -> str:
-    """mean ± sd of `key` over the ok jobs of a cell; FAILED / MISSING when none is."""
+    """mean ± sd of `key` over the ok jobs of a cell; FAILED / MISSING when none is. The
+    others of a partly done cell are named: "(1 of 3 FAILED, 1 of 3 not run)"."""
     if not jobs:
         return "MISSING"
     vals = [j.final[key] for j in jobs if j.status == "ok" and key in j.final]
@@ -27,8 +28,10 @@ def cell_text(jobs: list[Job], key: str, scale: float = 1.0, digits: int = 2) ->
         kinds = {j.status for j in jobs}
         return "MISSING" if kinds == {"missing"} else "FAILED"
     text = _stat(vals, scale, digits)
-    if bad:
-        text += f" ({len(bad)} of {len(jobs)} FAILED)"
+    if bad:  # say which: a failed seed is not one still running or never started
+        kinds = [("failed", "FAILED"), ("incomplete", "incomplete"), ("missing", "not run")]
+        said = [f"{k} of {len(jobs)} {word}" for s, word in kinds if (k := sum(j.status == s for j in bad))]
+        text += f" ({', '.join(said)})" if said else ""
     return text
 
 
