@@ -59,3 +59,5 @@ def test_a_partly_done_cell_names_its_failed_running_and_unstarted_seeds():
     assert cell_text(jobs, "test/kp_rmse") == "6.00 (1 of 4 FAILED, 1 of 4 incomplete, 1 of 4 not run)"
     assert cell_text(jobs[:1] + jobs[3:], "test/kp_rmse") == "6.00 (1 of 2 FAILED)"
     assert cell_text(jobs[2:3], "test/kp_rmse") == "MISSING"
+    assert cell_text(jobs[1:3], "test/kp_rmse") == "INCOMPLETE"       # still running: not FAILED
+    assert cell_text(jobs[1:], "test/kp_rmse") == "FAILED"

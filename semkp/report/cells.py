@@ -26,7 +26,9 @@ def cell_text(jobs: list[Job], key: str, scale: float = 1.0, digits: int = 2) ->
     bad = [j for j in jobs if j.status != "ok"]
     if not vals:
         kinds = {j.status for j in jobs}
-        return "MISSING" if kinds == {"missing"} else "FAILED"
+        if kinds == {"missing"}:
+            return "MISSING"
+        return "INCOMPLETE" if kinds <= {"incomplete", "missing"} else "FAILED"  # running, or killed
     text = _stat(vals, scale, digits)
     if bad:  # say which: a failed seed is not one still running or never started
         kinds = [("failed", "FAILED"), ("incomplete", "incomplete"), ("missing", "not run")]

@@ -212,7 +212,8 @@ def read_sweep(sweep_dir: str | Path) -> list[Job]:
         if frozenset(ovr) in seen:
             continue
         choices = dict(template.choices) if template else {}
-        config = {"seed": template.seed} if template else {}
+        # the sweep's task too, so a never-started job still shows in its sweep's table
+        config = {"seed": template.seed, "task_name": template.config.get("task_name")} if template else {}
         for o in ovr:
             key, _, value = o.lstrip("+").partition("=")
             if key == "seed":
