@@ -369,6 +369,9 @@ def test_a_committed_report_merges_with_new_runs_after_its_folders_are_gone(tmp_
     assert row == "| PointNet++ | 9.00 | 7.00 | 6.50 |"
     assert "no augmentation, 15 epochs | augmentation, 15 epochs | augmentation, 45 epochs" in text
     assert "| ablation_aug_cpu_sweep/0 |" in text and "ab" * 5 in text   # labels and code survive
+    # the merged Table I report, itself read back alone, keeps Table I's name
+    assert report_main([str(merged / "table_rmse_cpu_sweep"), f"experiments={tmp_path / 're'}"]) == 0
+    assert "| PointNet++ | 9.00 | 7.00 | 6.50 |" in (tmp_path / "re" / "table_rmse_cpu_sweep" / "report.md").read_text()
     # the summary.json file itself is an input too, and a bad one is one clear error
     assert report_main([str(committed / "summary.json"), f"experiments={tmp_path / 'again'}"]) == 0
     assert (tmp_path / "again" / "ablation_aug_cpu_sweep" / "report.md").read_text().count("| none |") == 1

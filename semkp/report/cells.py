@@ -17,12 +17,17 @@ def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     return f"{v.mean():.{digits}f} ± {v.std(ddof=1):.{digits}f} (n={len(v)})"
 
 
+def cell_values(jobs: list[Job], key: str) -> list[float]:
+    """`key` of the ok jobs of a cell that logged it (one value per seed)."""
+    return [j.final[key] for j in jobs if j.status == "ok" and key in j.final]
+
+
 def cell_text(jobs: list[Job], key: str, scale: float = 1.0, digits: int = 2) -> str:
     """mean ± sd of `key` over the ok jobs of a cell; FAILED / MISSING when none is. The
     others of a partly done cell are named: "(1 of 3 FAILED, 1 of 3 not run)"."""
     if not jobs:
         return "MISSING"
-    vals = [j.final[key] for j in jobs if j.status == "ok" and key in j.final]
+    vals = cell_values(jobs, key)
     bad = [j for j in jobs if j.status != "ok"]
     if not vals:
         kinds = {j.status for j in jobs}

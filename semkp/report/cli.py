@@ -24,20 +24,23 @@ def write_report(sweep_dirs: str | Path | list[str | Path], name: str | None = N
     if not dirs:
         raise SemkpError("no multirun directory given", ".")
     jobs = read_sweeps(dirs)
-    if name is None and len(dirs) == 1 and summary_of(dirs[0]) and not any(j.task for j in jobs):
-        name = summary_of(dirs[0]).parent.name  # a summary from before it kept task names: its report's
+    summaries = [s for d in dirs if (s := summary_of(d))]  # committed reports among the inputs
+    if name is None and len(dirs) == len(summaries) == 1 and not any(j.task for j in jobs):
+        name = summaries[0].parent.name  # a summary from before it kept task names: its report's
+    tasks = {j.task for j in jobs} - {""}
+    if name is None and "table_rmse" in tasks:
+        # Table I's name when the jobs make one: several sweeps, or a committed Table I
+        # report that holds the ablation's jobs beside its own
+        name = experiment_name([next(j for j in jobs if j.task == "table_rmse")], dirs[0])
     if name is None:
         if len(dirs) == 1:
             name = experiment_name(jobs, dirs[0])
-        else:  # several: Table I's name when they make one, else the tasks joined
-            tasks = {j.task for j in jobs} - {""}
-            first = next((j for j in jobs if j.task == "table_rmse"), jobs[0])
-            name = experiment_name([first], dirs[0]) if "table_rmse" in tasks else \
-                "+".join(dict.fromkeys(experiment_name([j for j in jobs if j.sweep == d.name], d)
-                                       for d in dirs))  # the same experiment's reruns: its name
+        else:  # several: the tasks joined
+            name = "+".join(dict.fromkeys(experiment_name([j for j in jobs if j.sweep == d.name], d)
+                                          for d in dirs))  # the same experiment's reruns: its name
     text = render(jobs, dirs, name)
     summary = json.dumps(_summary(jobs), indent=1)
-    from_summary = any(summary_of(d) for d in dirs)  # a committed report among the inputs
+    from_summary = bool(summaries)
     here = dirs[0] / "report" if len(dirs) == 1 and not from_summary else \
         (dirs[0] if dirs[0].is_dir() else dirs[0].parent).parent / f"report_{name}"
     # a report rebuilt from committed summaries goes to experiments/ alone (when given)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semkp.report.cells import _select
+from semkp.report.cells import _order, _select, _stat, cell_values
 from semkp.report.jobs import BACKBONE_NAMES, CELL_KEY, Job
 
 #: Welch's two-sided p below which a difference exceeds the seed spread.
@@ -62,16 +62,6 @@ def difference(a: list[float], b: list[float]) -> Difference | None:
     return Difference(tuple(float(x) for x in a), tuple(float(x) for x in b))
 
 
-def _values(jobs: list[Job], key: str, scale: float) -> list[float]:
-    return [j.final[key] * scale for j in jobs if j.status == "ok" and key in j.final]
-
-
-def _fmt_cell(v: tuple[float, ...], digits: int) -> str:
-    if len(v) == 1:
-        return f"{v[0]:.{digits}f}"
-    return f"{np.mean(v):.{digits}f} ± {np.std(v, ddof=1):.{digits}f} (n={len(v)})"
-
-
 #: (label, cell a, cell b): the comparisons each sweep's claims rest on; a cell is the
 #: choices that select its jobs. b - a is reported.
 TABLE_I_PAIRS = [
@@ -98,18 +88,17 @@ def table_differences(jobs: list[Job], pairs: list[tuple[str, dict, dict]], key:
                       scale: float = 1.0, unit: str = "", digits: int = 2) -> str:
     """A markdown table of each pair's b - a per backbone, with Welch's p and the verdict;
     "" when no pair has both cells."""
-    backbones = [b for b in BACKBONE_NAMES if _select(jobs, backbone=b)] + sorted(
-        {j.get("backbone") for j in jobs} - set(BACKBONE_NAMES) - {None})
+    backbones = _order({j.get("backbone") for j in jobs} - {None}, list(BACKBONE_NAMES))
+    values = lambda cell: [v * scale for v in cell_values(_select(jobs, backbone=b, **cell), key)]
     rows = []
     for b in backbones:
         for label, ca, cb in pairs:
-            d = difference(_values(_select(jobs, backbone=b, **ca), key, scale),
-                           _values(_select(jobs, backbone=b, **cb), key, scale))
+            d = difference(values(ca), values(cb))
             if d is None:
                 continue
             p = d.p
-            rows.append(f"| {BACKBONE_NAMES.get(b, b)} | {label} | {_fmt_cell(d.a, digits)} | "
-                        f"{_fmt_cell(d.b, digits)} | {d.delta:+.{digits}f} | "
+            rows.append(f"| {BACKBONE_NAMES.get(b, b)} | {label} | {_stat(list(d.a), digits=digits)} | "
+                        f"{_stat(list(d.b), digits=digits)} | {d.delta:+.{digits}f} | "
                         f"{'' if p is None else f'{p:.3f}'} | {'no' if not d.ranges_overlap else 'yes'} | "
                         f"{d.verdict} |")
     if not rows:

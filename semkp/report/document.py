@@ -7,6 +7,7 @@ from pathlib import Path
 from semkp.report.cells import _order
 from semkp.report.compare import SAMPLING_PAIRS, TABLE_I_PAIRS, ablation_pairs, table_differences
 from semkp.report.jobs import AUG_ORDER, CELL_KEY, Job
+from semkp.report.reading import _epochs_of
 from semkp.report.tables import (finetune_cell, table_ablation, table_finetune, table_jobs, table_robustness,
                                  table_rmse, table_sampling)
 
@@ -119,7 +120,6 @@ def _kept_config(job: Job) -> dict:
     """The part of a job's config the tables read (task, seed, epochs as run, the sweep's
     epoch lengths, the split's size, the test curve), resolved: enough for semkp.report
     to rebuild its tables from summary.json when the run folder is gone."""
-    from semkp.report.reading import _epochs_of
     c = job.config
     kept = {"task_name": c.get("task_name"), "seed": c.get("seed"), "tags": c.get("tags"),
             "trainer": {"max_epochs": _epochs_of(job)}, "sweep_epochs": c.get("sweep_epochs"),

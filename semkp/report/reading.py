@@ -273,8 +273,9 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
     for d in dirs:
         sweep_jobs = read_sweep(d)
         if len(dirs) > 1:
-            for j in sweep_jobs:  # a summary of several sweeps keeps its own labels
-                j.sweep = f"{label(d)}/{j.sweep}" if summary_of(d) and j.sweep else label(d)
+            nested = summary_of(d) is not None  # a summary of several sweeps keeps its own labels
+            for j in sweep_jobs:
+                j.sweep = f"{label(d)}/{j.sweep}" if nested and j.sweep else label(d)
         jobs += sweep_jobs
     if len(dirs) > 1:  # a rerun of a failed job (same overrides) in a later sweep replaces it
         ok = {frozenset(j.overrides) for j in jobs if j.status == "ok"}
