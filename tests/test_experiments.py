@@ -372,6 +372,13 @@ def test_a_committed_report_merges_with_new_runs_after_its_folders_are_gone(tmp_
     # the merged Table I report, itself read back alone, keeps Table I's name
     assert report_main([str(merged / "table_rmse_cpu_sweep"), f"experiments={tmp_path / 're'}"]) == 0
     assert "| PointNet++ | 9.00 | 7.00 | 6.50 |" in (tmp_path / "re" / "table_rmse_cpu_sweep" / "report.md").read_text()
+    # one run given twice (its committed summary and its run folder) counts once
+    again = tmp_path / "twice"
+    shutil.copytree(long_, long_.parent / "long_again")
+    assert report_main([str(committed), str(long_), str(long_.parent / "long_again"), f"experiments={again}"]) == 0
+    text = (again / "table_rmse_cpu_sweep" / "report.md").read_text()
+    assert "| PointNet++ | 9.00 | 7.00 | 6.50 |" in text and "(n=2)" not in text
+    assert "the same run as long/0, given twice" in text
     # the summary.json file itself is an input too, and a bad one is one clear error
     assert report_main([str(committed / "summary.json"), f"experiments={tmp_path / 'again'}"]) == 0
     assert (tmp_path / "again" / "ablation_aug_cpu_sweep" / "report.md").read_text().count("| none |") == 1

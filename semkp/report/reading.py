@@ -257,6 +257,23 @@ def derive_cell(job: Job) -> str | None:
     return None
 
 
+def _drop_repeats(jobs: list[Job]) -> None:
+    """Mark as superseded every ok job that repeats an earlier one: the same overrides and
+    the same final metrics. That is one run given twice, e.g. a committed summary and the
+    run folder it was made from; counted twice it would be two seeds of one cell. Two
+    runs with the same overrides and different results (a rerun on other code) both stay."""
+    first: dict[tuple, Job] = {}
+    for j in jobs:
+        if j.status != "ok":
+            continue
+        key = (frozenset(j.overrides), tuple(sorted(j.final.items())))
+        if key in first:
+            j.status = "superseded"
+            j.error = f"the same run as {first[key].label}, given twice"
+        else:
+            first[key] = j
+
+
 def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
     """The jobs of one or several multiruns, each tagged with its folder's name when
     there are several. When one of them is a table_rmse sweep, the jobs of the others
@@ -277,7 +294,9 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
             for j in sweep_jobs:
                 j.sweep = f"{label(d)}/{j.sweep}" if nested and j.sweep else label(d)
         jobs += sweep_jobs
-    if len(dirs) > 1:  # a rerun of a failed job (same overrides) in a later sweep replaces it
+    if len(dirs) > 1:
+        _drop_repeats(jobs)
+        # a rerun of a failed job (same overrides) in a later sweep replaces it
         ok = {frozenset(j.overrides) for j in jobs if j.status == "ok"}
         for j in jobs:
             if j.status != "ok" and frozenset(j.overrides) in ok:
