@@ -8,8 +8,8 @@
 # Why 15 (30 until 2026-12-18): every sweep of one backbone must finish in 90 min here
 # with 3 seeds on the cells that carry the paper's claims. The largest is table_rmse's
 # two long columns x 3 seeds = 6 jobs of 3x the short schedule, i.e. 18 short jobs; a
-# 30-epoch job took ~10 min (PointNet++) and ~20 min (KPConv) on the 2-core machine,
-# so 18 of them were 3 / 6 h. At 15 epochs PointNet++ fits (~5 min a short job).
+# 30-epoch job took ~10 min on the 2-core machine, so 18 of them were ~3 h. At 15 epochs
+# a short job takes ~6-7 min (PointNet++) and ~5 min (KPConv, 3 cm first grid).
 # What it costs in accuracy: experiments/RESULTS.md ("The shorter cpu_sweep").
 defaults:
   - cpu
