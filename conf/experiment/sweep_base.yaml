@@ -4,7 +4,7 @@
 # full-size backbones); `preset=cpu_sweep` is the reduced form for a 2-core CPU.
 #
 # Epochs: `sweep_epochs` of conf/train.yaml (the paper's 50, and 150 for Table I's long
-# run); preset=cpu_sweep sets 30 and 90. A preset is merged before the experiment, so
+# run); preset=cpu_sweep sets 15 and 45. A preset is merged before the experiment, so
 # the experiment reads the preset's numbers instead of overwriting them.
 #
 # Seeds: `seeds=N` (any positive integer) runs every cell with seeds 1..N (the resolver
