@@ -1,6 +1,8 @@
 """OmegaConf resolvers the configs use, registered when `semkp` is imported.
 
 `${seed_list:N}`: the sweep list "1,2,...,N" of `seeds=N` (conf/experiment/sweep_base.yaml).
+`${equal_step_epochs:EQUAL,EPOCHS,REFERENCE,N_TRAIN}`: the sampling study's epochs per
+training-set size (conf/experiment/sampling_study.yaml).
 A value that is not a positive integer stops the multirun before its first job, with the
 key named, instead of becoming a seed called "seeds_must_be..." in every job.
 """
@@ -21,6 +23,30 @@ def seed_list(n) -> str:
     return ",".join(str(i) for i in range(1, count + 1))
 
 
+def equal_step_epochs(equal_steps, epochs, reference, n_train) -> int:
+    """Epochs for a training subset of `n_train` scans (the sampling study).
+
+    equal_steps false: `epochs`, as the paper (the same epochs at every size). True: as
+    many optimiser steps as `epochs` over `reference` scans, i.e.
+    round(epochs * reference / n_train), at least `epochs`; n_train null (the whole
+    split) gives `epochs`. So a 50-scan model is not compared after a fifth of the steps.
+    """
+    epochs, reference = int(epochs), int(reference)
+    if epochs < 1 or reference < 1:
+        raise ValueError(f"equal_step_epochs: epochs ({epochs}) and reference scans ({reference}) "
+                         f"must be positive")
+    if str(equal_steps).lower() not in ("true", "false"):
+        raise ValueError(f"sampling.equal_steps={equal_steps}: must be true or false")
+    if str(equal_steps).lower() == "false" or n_train is None:
+        return epochs
+    n = int(n_train)
+    if n < 1:
+        raise ValueError(f"split.n_train={n_train}: must be a positive number of scans")
+    return max(epochs, round(epochs * reference / n))
+
+
 def register() -> None:
     if not OmegaConf.has_resolver("seed_list"):
         OmegaConf.register_new_resolver("seed_list", seed_list)
+    if not OmegaConf.has_resolver("equal_step_epochs"):
+        OmegaConf.register_new_resolver("equal_step_epochs", equal_step_epochs)

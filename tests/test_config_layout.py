@@ -104,6 +104,31 @@ def test_seeds_n_is_any_positive_count_and_anything_else_stops_the_sweep():
                 OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True)
 
 
+def test_sampling_study_equal_steps_gives_each_size_the_full_splits_steps():
+    """The paper's rule by default (the same epochs at every size); equal_steps=true
+    scales the epochs by reference_scans / n_train: 15 epochs over 247 scans are
+    15 * 247 / 50 = 74.1 -> 74 epochs over 50 scans (the same 3705 scans seen)."""
+    from omegaconf.errors import InterpolationResolutionError
+    from semkp.resolvers import equal_step_epochs
+    assert equal_step_epochs("false", 15, 247, 50) == 15
+    assert equal_step_epochs("true", 15, 247, None) == 15       # the whole split
+    assert equal_step_epochs("true", 15, 247, 300) == 15        # never fewer than the epochs
+    assert equal_step_epochs(True, 10, 100, 40) == 25
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        epochs = {}
+        for split in ("full", "n200", "n100", "n50"):
+            for equal in ("false", "true"):
+                cfg = compose("train", overrides=["experiment=sampling_study", "preset=cpu_sweep",
+                                                  f"split={split}", f"sampling.equal_steps={equal}"])
+                epochs[split, equal] = (cfg.trainer.max_epochs, cfg.optim.scheduler.T_max)
+        assert {k: v for k, v in epochs.items() if k[1] == "false"} == {
+            (s, "false"): (15, 15) for s in ("full", "n200", "n100", "n50")}
+        assert [epochs[s, "true"] for s in ("full", "n200", "n100", "n50")] == [(15, 15), (19, 19), (37, 37), (74, 74)]
+        cfg = compose("train", overrides=["experiment=sampling_study", "sampling.equal_steps=yes"])
+        with pytest.raises(InterpolationResolutionError, match="sampling.equal_steps=yes: must be true or false"):
+            cfg.trainer.max_epochs
+
+
 # ----------------------------------------------------------------------------- one source
 #: Python functions driven by a top-level config, which must take their defaults from it.
 CONFIG_FUNCTIONS = {
