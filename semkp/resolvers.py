@@ -1,10 +1,11 @@
 """OmegaConf resolvers the configs use, registered when `semkp` is imported.
 
 `${seed_list:N}`: the sweep list "1,2,...,N" of `seeds=N` (conf/experiment/sweep_base.yaml).
-`${equal_step_epochs:EQUAL,EPOCHS,REFERENCE,N_TRAIN}`: the sampling study's epochs per
-training-set size (conf/experiment/sampling_study.yaml).
 A value that is not a positive integer stops the multirun before its first job, with the
 key named, instead of becoming a seed called "seeds_must_be..." in every job.
+
+`${equal_step_epochs:EQUAL,EPOCHS,REFERENCE,N_TRAIN}`: the sampling study's epochs per
+training-set size (conf/experiment/sampling_study.yaml).
 """
 from __future__ import annotations
 
@@ -35,9 +36,10 @@ def equal_step_epochs(equal_steps, epochs, reference, n_train) -> int:
     if epochs < 1 or reference < 1:
         raise ValueError(f"equal_step_epochs: epochs ({epochs}) and reference scans ({reference}) "
                          f"must be positive")
-    if str(equal_steps).lower() not in ("true", "false"):
+    equal = str(equal_steps).lower()
+    if equal not in ("true", "false"):
         raise ValueError(f"sampling.equal_steps={equal_steps}: must be true or false")
-    if str(equal_steps).lower() == "false" or n_train is None:
+    if equal == "false" or n_train is None:
         return epochs
     n = int(n_train)
     if n < 1:

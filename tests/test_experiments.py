@@ -372,10 +372,11 @@ def test_a_committed_report_merges_with_new_runs_after_its_folders_are_gone(tmp_
     # the merged Table I report, itself read back alone, keeps Table I's name
     assert report_main([str(merged / "table_rmse_cpu_sweep"), f"experiments={tmp_path / 're'}"]) == 0
     assert "| PointNet++ | 9.00 | 7.00 | 6.50 |" in (tmp_path / "re" / "table_rmse_cpu_sweep" / "report.md").read_text()
-    # one run given twice (its committed summary and its run folder) counts once
+    # one run given twice (its run folder and the committed report made from it) counts once
+    assert report_main([str(long_), f"experiments={tmp_path / 'long_exp'}"]) == 0
+    long_committed = tmp_path / "long_exp" / "table_rmse_cpu_sweep"
     again = tmp_path / "twice"
-    shutil.copytree(long_, long_.parent / "long_again")
-    assert report_main([str(committed), str(long_), str(long_.parent / "long_again"), f"experiments={again}"]) == 0
+    assert report_main([str(committed), str(long_), str(long_committed), f"experiments={again}"]) == 0
     text = (again / "table_rmse_cpu_sweep" / "report.md").read_text()
     assert "| PointNet++ | 9.00 | 7.00 | 6.50 |" in text and "(n=2)" not in text
     assert "the same run as long/0, given twice" in text
