@@ -9,7 +9,8 @@
 # with 3 seeds on the cells that carry the paper's claims. The largest is table_rmse's
 # two long columns x 3 seeds = 6 jobs of 3x the short schedule, i.e. 18 short jobs; a
 # 30-epoch job took ~10 min on the 2-core machine, so 18 of them were ~3 h. At 15 epochs
-# a short job takes ~6-7 min (PointNet++) and ~5 min (KPConv, 3 cm first grid).
+# a short job takes ~6-7 min (PointNet++) and ~5-7 min (KPConv at a 3 cm first grid;
+# ~3.3 min at the 4 cm grid conf/preset_backbone/cpu_sweep_kpconv.yaml now uses).
 # What it costs in accuracy: experiments/RESULTS.md ("The shorter cpu_sweep").
 defaults:
   - cpu
