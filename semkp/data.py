@@ -17,6 +17,7 @@ nbrs (the backbone's precompute dict, or None when no precompute is injected).
 """
 from __future__ import annotations
 
+import multiprocessing
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -229,6 +230,23 @@ def _worker_init(worker_id: int) -> None:
     torch.set_num_threads(1)  # numpy work per worker; threads would oversubscribe cores
 
 
+def worker_context(num_workers: int) -> multiprocessing.context.BaseContext | None:
+    """The multiprocessing context for the loader workers: None (torch's default) unless
+    this process runs under a non-standard default start method.
+
+    Why: a job of `hydra/launcher=parallel` runs inside a joblib (loky) worker, whose
+    default context is loky's; DataLoader workers started from it fail ("'Process'
+    object has no attribute 'env'"). Those jobs get the platform's own default method
+    (fork on Linux, spawn on macOS / Windows) instead.
+    """
+    if num_workers <= 0:
+        return None
+    standard = multiprocessing.get_all_start_methods()  # the platform's default first
+    if multiprocessing.get_start_method(allow_none=True) in (None, *standard):
+        return None
+    return multiprocessing.get_context(standard[0])
+
+
 # ----------------------------------------------------------------------------- datamodule
 def _as_dicts(cfg) -> dict | None:
     """A (possibly OmegaConf) mapping as plain resolved dicts (picklable, no parents)."""
@@ -376,6 +394,7 @@ class KeypointDataModule(L.LightningDataModule):
         return DataLoader(ds, batch_size=batch_size, sampler=sampler, shuffle=False,
                           collate_fn=self.collate, num_workers=workers,
                           worker_init_fn=_worker_init if workers else None,
+                          multiprocessing_context=worker_context(workers),
                           persistent_workers=workers > 0, pin_memory=self.pin_memory)
 
     def train_dataloader(self) -> DataLoader:

@@ -225,10 +225,6 @@ def restore_run(run_dir: str | Path, overrides: list[str] = ()) -> DictConfig:
 
 
 # ----------------------------------------------------------------------------- CLI
-#: Jobs of this process that failed (a multirun goes on; the CLI's exit status is 1).
-FAILED_JOBS: list[str] = []
-
-
 def _is_multirun() -> bool:
     try:
         from hydra.core.hydra_config import HydraConfig
@@ -292,8 +288,7 @@ def main(cfg: DictConfig) -> float | None:
             _write_status(out, "failed", {}, one_line, code)
         log.error("run failed: %s (traceback in %s)", one_line, out / "error.log")
         print(f"error: {one_line}", file=sys.stderr)
-        if _is_multirun():
-            FAILED_JOBS.append(str(out))
+        if _is_multirun():  # the sweep goes on; semkp.sweep_status counts the failure
             return None
         if isinstance(e, SemkpError):
             raise SystemExit(1)
@@ -317,9 +312,10 @@ def _cli() -> None:
     resume = [a.split("=", 1)[1] for a in argv if a.startswith("resume=")]
     if resume and resume[-1] and not any(a.startswith("hydra.run.dir=") for a in argv):
         sys.argv.append(f"hydra.run.dir={resume[-1]}")
+    from semkp.sweep_status import FAILED
     hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(main)()
-    if FAILED_JOBS:
-        print(f"error: {len(FAILED_JOBS)} job(s) failed: {', '.join(FAILED_JOBS)} "
+    if FAILED:  # a multirun's failed jobs, whichever launcher ran them
+        print(f"error: {len(FAILED)} job(s) failed: {', '.join(FAILED)} "
               "(see error.log in each)", file=sys.stderr)
         raise SystemExit(1)
 

@@ -205,6 +205,17 @@ def test_reproducible_across_num_workers(root):
     assert not torch.equal(a[0][0]["points"], a[1][0]["points"])  # epochs differ
 
 
+def test_loader_workers_get_the_platform_context_under_a_foreign_default(monkeypatch):
+    import multiprocessing
+    assert D.worker_context(0) is None and D.worker_context(2) is None  # torch's default
+    # inside a joblib (loky) job the default start method is "loky": workers started from
+    # its context fail, so they get the platform's default instead
+    monkeypatch.setattr(multiprocessing, "get_start_method", lambda allow_none=False: "loky")
+    ctx = D.worker_context(2)
+    assert ctx.get_start_method() == multiprocessing.get_all_start_methods()[0]
+    assert D.worker_context(0) is None
+
+
 def test_single_folder_random_split(tmp_path):
     write_cohort(tmp_path, 10)
     dm = make_dm(tmp_path, source={"kind": "folder", "root": str(tmp_path), "train": None,

@@ -134,15 +134,20 @@ def test_each_experiment_runs_one_job_end_to_end(tmp_path, sweep_cache, name):
 
 
 @pytest.mark.slow
-def test_joblib_launcher_runs_two_jobs_in_parallel(tmp_path, sweep_cache):
+def test_joblib_launcher_runs_jobs_with_loader_workers_and_reports_failures(tmp_path, sweep_cache):
+    """hydra/launcher=parallel: jobs in joblib processes, each with a loader worker (the
+    workers need the platform's start method, not loky's); a job that fails there still
+    makes the CLI exit 1 and name it."""
     sweep = tmp_path / "sweep"
     r = _multirun(sweep, sweep_cache, ["experiment=sampling_study", "preset=cpu_sweep", "backbone=pointnet2",
-                                       "split=n50", "aug=all,none", "hydra/launcher=parallel",
-                                       "hydra.launcher.n_jobs=2", "++trainer.fast_dev_run=true"])
-    assert r.returncode == 0, r.stderr[-3000:]
+                                       "split=n50", "aug=none", "split.n_train=4,50", "data.num_workers=1",
+                                       "hydra/launcher=parallel", "hydra.launcher.n_jobs=2",
+                                       "++trainer.fast_dev_run=true"])
     assert "Joblib" in r.stdout + r.stderr
-    for job in ("0", "1"):
-        assert json.loads((sweep / job / "status.json").read_text())["status"] == "ok"
+    assert json.loads((sweep / "0" / "status.json").read_text())["status"] == "ok", r.stderr[-3000:]
+    assert json.loads((sweep / "1" / "status.json").read_text())["status"] == "failed"
+    assert r.returncode == 1
+    assert f"error: 1 job(s) failed: {sweep / '1'}" in r.stderr
 
 
 # ----------------------------------------------------------------------------- report

@@ -6,3 +6,8 @@ sweep:
   subdir: ${hydra.job.num}
 job:
   chdir: false
+# The CLI exits 1 naming a multirun's failed jobs; they may run in other processes
+# (joblib, SLURM), so it reads their status.json when the multirun ends.
+callbacks:
+  sweep_failures:
+    _target_: semkp.sweep_status.SweepFailures
