@@ -82,7 +82,10 @@ def test_cpu_sweep_preset_and_seeds_option():
     assert cfg.hydra.runtime.choices.preset_backbone == "cpu_sweep_pointnet2"
     assert list(cfg.backbone.npoint) == [1024, 256, 64, 16] and cfg.backbone.width == 0.5
     kp = _compose(["experiment=sampling_study", "preset=cpu_sweep", "backbone=kpconv"])
-    assert kp.backbone.first_features == 32 and kp.backbone.first_grid == 0.03
+    # the 4 cm grid keeps KPConv's sweeps within 90 min; preset=cpu keeps 3 cm
+    assert kp.backbone.first_features == 32 and kp.backbone.first_grid == 0.04
+    kp_cpu = _compose(["experiment=sampling_study", "preset=cpu", "backbone=kpconv"])
+    assert kp_cpu.backbone.first_features == 32 and kp_cpu.backbone.first_grid == 0.03
 
 
 @pytest.mark.parametrize("cell, aug, epochs, cpu_epochs", [
