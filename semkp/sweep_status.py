@@ -40,15 +40,11 @@ def failed_jobs(sweep_dir: str | Path, since: float = 0.0) -> list[str]:
 class SweepFailures(Callback):
     """Collects the failed jobs of a multirun into `FAILED` when it ends."""
 
-    def __init__(self) -> None:
-        self._sweep_dir: str | None = None
-        self._start = 0.0
-
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
-        # resolve the sweep dir now (its ${now:} is cached on the config the launcher uses)
+        # Resolve the sweep dir before any launcher does: its ${now:} is then cached on
+        # the config the launcher and the jobs' configs read, so all name one folder.
         self._sweep_dir = str(config.hydra.sweep.dir)
         self._start = time.time() - 1.0  # file times can be coarser than time.time()
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
-        sweep_dir = self._sweep_dir or str(config.hydra.sweep.dir)
-        FAILED.extend(failed_jobs(sweep_dir, since=self._start))
+        FAILED.extend(failed_jobs(self._sweep_dir, since=self._start))

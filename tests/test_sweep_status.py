@@ -27,9 +27,9 @@ def test_failed_jobs_reads_status_files_in_job_order(tmp_path):
     _job(sweep, "0", "ok")
     j2 = _job(sweep, "2", "failed")
     _job(sweep, "3", None)               # unreadable: skipped
-    _job(sweep, "4", "failed", age_s=3600)  # an earlier sweep's job in the same folder
+    j4 = _job(sweep, "4", "failed", age_s=3600)  # an earlier sweep's job in the same folder
     (sweep / "5").mkdir()                # a job killed before it wrote a status
-    assert failed_jobs(sweep) == [j2, sweep.as_posix() + "/4", j10]
+    assert failed_jobs(sweep) == [j2, j4, j10]
     assert failed_jobs(sweep, since=time.time() - 60) == [j2, j10]
     assert failed_jobs(tmp_path / "missing") == []
 
