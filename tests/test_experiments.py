@@ -157,7 +157,8 @@ def test_joblib_launcher_runs_jobs_with_loader_workers_and_reports_failures(tmp_
 @pytest.fixture(scope="module")
 def real_sweep(tmp_path_factory, sweep_cache):
     """A real 4-job multirun, 3 epochs each: aug {all, none} x n_train {4, 50}; the two
-    n_train=50 jobs fail (the tiny cohort has 8 scans)."""
+    n_train=50 jobs fail (the tiny cohort has 8 scans). Each n_train is a row of the
+    report's tables (the override names it), not more seeds of one cell."""
     sweep = tmp_path_factory.mktemp("report") / "sweep"
     r = _multirun(sweep, sweep_cache, ["experiment=sampling_study", "preset=cpu_sweep", "backbone=pointnet2",
                                        "split=n50", "aug=all,none", "split.n_train=4,50",
@@ -173,10 +174,10 @@ def test_report_writes_tables_and_plots_and_shows_failures(real_sweep, tmp_path,
     for out in (real_sweep / "report", tmp_path / "exp" / "sampling_study_cpu_sweep"):
         assert (out / "loss_curves.png").stat().st_size > 10_000
         text = (out / "report.md").read_text()
-        assert "Table II" in text and "| PointNet++ |" in text
+        assert "Table II" in text and "| PointNet++ [split.n_train=4] |" in text
         assert "4 samples" in text and "*0.94 / 1.41*" in text  # the paper beside
         assert text.count("| FAILED |") == 2 and "split asks for 50 training scans" in text
-        assert "1 of 2 FAILED" in text
+        assert "| PointNet++ [split.n_train=50] | FAILED / FAILED |" in text
     summary = json.loads((real_sweep / "report" / "summary.json").read_text())
     ok = [j for j in summary["jobs"] if j["status"] == "ok"]
     assert len(ok) == 2 and all(len(j["curves"]["val/loss"]) == 3 for j in ok)
@@ -202,7 +203,7 @@ def test_report_marks_missing_and_silent_jobs(real_sweep, tmp_path):
     text = (sweep / "report" / "report.md").read_text()
     assert "| MISSING |" in text and "FAILED" in text
     # the aug=none cell has no good job left: FAILED, not an empty cell
-    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ |"))
+    row = next(ln for ln in text.splitlines() if ln.startswith("| PointNet++ [split.n_train=4] |"))
     assert row.rstrip(" |").endswith("FAILED")
 
 
@@ -282,6 +283,31 @@ def test_table_one_fourth_column_is_no_augmentation_at_the_long_schedule(tmp_pat
     write_report(abl, name="abl", experiments_dir=None)
     alone = (abl / "report" / "report.md").read_text()
     assert "Table I" not in alone and "### Ablation" in alone
+
+
+def test_jobs_that_set_other_values_get_rows_of_their_own(tmp_path, capsys):
+    """Two sweeps of one Table I column, the second with a smaller calibration noise:
+    its jobs are another config, so they make their own row instead of pooling with the
+    first as more seeds (which read 5.75 ± 1.06 (n=2)). A logging switch
+    (data.test_curve) is no other config: that job pools."""
+    base, small, logged = (tmp_path / "multiruns" / n for n in ("base", "small", "logged"))
+    cell = {"backbone": "kpconv", "aug": "all", "experiment/table_rmse_cell": "all_150"}
+    args = ["experiment/table_rmse_cell=all_150", "backbone=kpconv"]
+    _fake_job(base / "0", "table_rmse", cell, ["seed=1"] + args, 4, 4, 6.5)
+    _fake_job(small / "0", "table_rmse", cell,
+              ["seed=1"] + args + ["aug.calibration.rotation_sigma=0.003"], 4, 4, 5.0)
+    _fake_job(logged / "0", "table_rmse", cell, ["seed=2"] + args + ["data.test_curve=34"], 4, 4, 6.7)
+    exp = tmp_path / "exp"
+    assert report_main([str(base), str(small), str(logged), "name=cal", f"experiments={exp}"]) == 0, \
+        capsys.readouterr().err
+    rows = [ln for ln in (exp / "cal" / "report.md").read_text().splitlines() if ln.startswith("| KPConv")]
+    assert rows[:2] == ["| KPConv | 6.60 ± 0.14 (n=2) |",
+                        "| KPConv [aug.calibration.rotation_sigma=0.003] | 5.00 |"]
+    # read back from the committed summary, the rows stay as they were (no variant twice)
+    assert report_main([str(exp / "cal"), "name=cal", f"experiments={tmp_path / 're'}"]) == 0
+    again = (tmp_path / "re" / "cal" / "report.md").read_text()
+    assert "| KPConv [aug.calibration.rotation_sigma=0.003] | 5.00 |" in again
+    assert "| KPConv | 6.60 ± 0.14 (n=2) |" in again
 
 
 def test_report_refuses_the_same_sweep_twice(tmp_path, capsys):

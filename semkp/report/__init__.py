@@ -30,6 +30,11 @@ Each table whose cells hold several seeds is followed by the differences the pap
 claims rest on (augmentation against none, 150 epochs against 50, 50 scans against
 200), each with Welch's t-test over the seeds (`compare.py`).
 
+A cell pools the seeds of one config. Jobs that set a value the others do not (a dotted
+override such as `aug.calibration.rotation_sigma=0.003`, or `sampling.equal_steps=true`
+in one of two sweeps) get rows of their own, named "KPConv [that override]"
+(`split_variants`); only `data.test_curve`, which changes what is logged, pools.
+
 Several seeds per cell are shown as mean +- sd (n) and a shaded band (min..max). A cell
 whose jobs all failed reads FAILED, one never started MISSING: never a silent gap.
 NAME is the experiment's `task_name` (ablation_aug, table_rmse, sampling_study), with
@@ -47,7 +52,7 @@ Where the code is (semkp/report/):
   the choice keys and orders shared by everything (BACKBONE_NAMES, AUG_ORDER, CELL_KEY, ...);
 - `reading.py`: finding and reading the jobs of a multirun folder (configs, metrics.csv or
   TensorBoard events, status.json, multirun.yaml's jobs never started), several as one
-  (`read_sweep`, `read_sweeps`, `derive_cell`);
+  (`read_sweep`, `read_sweeps`, `derive_cell`, `split_variants`);
 - `compare.py`: the difference of two cells against the seed spread (`difference`,
   Welch's t-test) and its table (`table_differences`);
 - `cells.py`: a table cell's number (`cell_text`: mean ± sd, FAILED / MISSING) and picking
@@ -64,17 +69,18 @@ from semkp.report.cells import _epochs, _order, _select, _stat, cell_text
 from semkp.report.cli import main, write_report
 from semkp.report.document import _focus, _live, _summary, code_versions, experiment_name, plotted_jobs, render
 from semkp.report.figures import _line_key, finetune_figure, loss_figure
-from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, CURVES, SPLIT_ORDER, Job
+from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, CURVES, SPLIT_ORDER, Job, backbone_label
 from semkp.report.reading import (_epochs_of, _error_line, _expected_overrides, _float, _read_yaml, derive_cell,
-                                  read_csv_metrics, read_job, read_robustness_rows, read_sweep, read_sweeps, read_tensorboard)
+                                  read_csv_metrics, read_job, read_robustness_rows, read_sweep, read_sweeps, read_tensorboard,
+                                  split_variants)
 from semkp.report.tables import (PAPER_HEAT_DROP, PAPER_TABLE_I, PAPER_TABLE_II, _finetune_curves,
                                  _shared_overrides, annotations_matched, finetune_cell, table_ablation, table_finetune,
                                  table_jobs, table_rmse, table_robustness, table_sampling)
 
 __all__ = [
     "AUG_ORDER", "BACKBONE_NAMES", "CELL_KEY", "CELL_ORDER", "CURVES", "PAPER_HEAT_DROP", "PAPER_TABLE_I",
-    "PAPER_TABLE_II", "SPLIT_ORDER", "Job", "annotations_matched", "cell_text", "code_versions", "derive_cell",
+    "PAPER_TABLE_II", "SPLIT_ORDER", "Job", "annotations_matched", "backbone_label", "cell_text", "code_versions", "derive_cell",
     "experiment_name", "finetune_cell", "finetune_figure", "loss_figure", "main", "plotted_jobs", "read_csv_metrics",
     "read_job", "read_sweep", "read_sweeps", "read_tensorboard", "render", "table_ablation", "table_finetune",
-    "table_jobs", "table_rmse", "table_robustness", "table_sampling", "write_report",
+    "split_variants", "table_jobs", "table_rmse", "table_robustness", "table_sampling", "write_report",
 ]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semkp.report.cells import _order, _select, _stat, cell_values
-from semkp.report.jobs import BACKBONE_NAMES, CELL_KEY, Job
+from semkp.report.jobs import BACKBONE_NAMES, CELL_KEY, Job, backbone_label
 
 #: Welch's two-sided p below which a difference exceeds the seed spread.
 ALPHA = 0.05
@@ -97,7 +97,7 @@ def table_differences(jobs: list[Job], pairs: list[tuple[str, dict, dict]], key:
             if d is None:
                 continue
             p = d.p
-            rows.append(f"| {BACKBONE_NAMES.get(b, b)} | {label} | {_stat(list(d.a), digits=digits)} | "
+            rows.append(f"| {backbone_label(b)} | {label} | {_stat(list(d.a), digits=digits)} | "
                         f"{_stat(list(d.b), digits=digits)} | {d.delta:+.{digits}f} | "
                         f"{'' if p is None else f'{p:.3f}'} | {'no' if not d.ranges_overlap else 'yes'} | "
                         f"{d.verdict} |")

@@ -2,12 +2,13 @@
 finetune_rmse.png."""
 from __future__ import annotations
 
+import textwrap
 from itertools import product
 
 import numpy as np
 
 from semkp.report.cells import _order, _select
-from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, SPLIT_ORDER, Job
+from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, SPLIT_ORDER, Job, backbone_label
 from semkp.report.tables import _finetune_curves
 
 
@@ -105,8 +106,9 @@ def loss_figure(jobs: list[Job], title: str = ""):
         ax.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
         ax.set_xlabel("epoch")
         ax.set_ylabel("MSE loss")
-        ax.set_title(BACKBONE_NAMES.get(b, b) + (": train dashed, test solid, validation dotted"
-                     if has_test_curve else ": train dashed, validation solid"), fontsize=10)
+        # a variant's overrides make a long name: wrapped to the panel's width
+        ax.set_title(textwrap.fill(backbone_label(b) + (": train dashed, test solid, validation dotted"
+                     if has_test_curve else ": train dashed, validation solid"), 60), fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         # under the panel, not over the curves (8 augmentations fill the plot)
         ax.legend(fontsize=7, ncol=3, title=" / ".join(k.split("/")[-1] for k in keys), title_fontsize=7,

@@ -11,6 +11,21 @@ SPLIT_ORDER = ["full", "n200", "n100", "n50"]
 CELL_ORDER = ["none_50", "all_50", "all_150", "none_150"]
 CELL_KEY = "experiment/table_rmse_cell"
 CURVES = ("train/loss", "val/loss", "val/kp_rmse", "test_curve/loss")
+#: Value overrides that change what a job logs, not what it trains: jobs that differ only
+#: in these still pool into one cell (see reading.split_variants).
+LOGGING_ONLY = ("data.test_curve",)
+
+
+def backbone_base(backbone: str) -> str:
+    """The backbone of a row, without its variant: "kpconv [aug.x=1]" -> "kpconv"."""
+    return str(backbone).partition(" [")[0]
+
+
+def backbone_label(backbone: str) -> str:
+    """The row name of a backbone choice: "KPConv", or for jobs that ran other values
+    than the rest (reading.split_variants) "KPConv [aug.calibration.enabled=False]"."""
+    base, _, variant = str(backbone).partition(" [")
+    return BACKBONE_NAMES.get(base, base) + (f" [{variant}" if variant else "")
 
 
 @dataclass

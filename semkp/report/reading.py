@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from semkp.errors import SemkpError
-from semkp.report.jobs import CELL_KEY, CURVES, Job
+from semkp.report.jobs import CELL_KEY, CURVES, LOGGING_ONLY, Job, backbone_base
 
 
 def _read_yaml(path: Path):
@@ -274,6 +274,35 @@ def _drop_repeats(jobs: list[Job]) -> None:
             first[key] = j
 
 
+def _value_overrides(job: Job) -> set[str]:
+    """The job's overrides that set a config value (a dotted key such as
+    aug.calibration.rotation_sigma=0.003), not a config group (backbone=kpconv,
+    experiment/table_rmse_cell=all_150), a seed, Hydra's own settings or a logging switch."""
+    out = set()
+    for o in job.overrides:
+        key = o.lstrip("+~").partition("=")[0]
+        if "." in key and not key.startswith("hydra.") and key not in LOGGING_ONLY:
+            out.add(o)
+    return out
+
+
+def split_variants(jobs: list[Job]) -> None:
+    """Give jobs that ran other values than the rest rows of their own. A value override
+    that not every job has (e.g. aug.calibration.rotation_sigma=0.003 in one of two
+    sweeps) joins the job's backbone choice, "kpconv [aug.calibration.rotation_sigma=0.003]",
+    which every table, comparison and figure groups by: without it such jobs would pool
+    with the others into one cell as if they were more seeds of it. Idempotent (a
+    committed summary's choices already hold the variant)."""
+    own = [_value_overrides(j) for j in jobs]
+    common = set.intersection(*own) if own else set()
+    for j, values in zip(jobs, own):
+        if "backbone" not in j.choices:
+            continue
+        base = backbone_base(j.choices["backbone"])
+        extra = " ".join(sorted(values - common))
+        j.choices["backbone"] = f"{base} [{extra}]" if extra else base
+
+
 def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
     """The jobs of one or several multiruns, each tagged with its folder's name when
     there are several. When one of them is a table_rmse sweep, the jobs of the others
@@ -306,4 +335,5 @@ def read_sweeps(sweep_dirs: list[str | Path]) -> list[Job]:
         for j in jobs:
             if CELL_KEY not in j.choices and (cell := derive_cell(j)):
                 j.choices[CELL_KEY] = cell
+    split_variants(jobs)
     return jobs

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from semkp.report.cells import _epochs, _order, _select, cell_text
-from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, SPLIT_ORDER, Job
+from semkp.report.jobs import AUG_ORDER, BACKBONE_NAMES, CELL_KEY, CELL_ORDER, SPLIT_ORDER, Job, backbone_base, backbone_label
 
 #: The paper's numbers (Falque et al. 2023, real cattle), keyed as the report's cells.
 PAPER_TABLE_I = {  # keypoint RMSE, cm
@@ -29,9 +29,9 @@ def table_rmse(jobs: list[Job]) -> str:
     head = "| backbone | " + " | ".join(label(c) for c in cells) + " |"
     rows = [head, "|---" * (len(cells) + 1) + "|"]
     for b in backbones:
-        rows.append(f"| {BACKBONE_NAMES.get(b, b)} | " + " | ".join(
+        rows.append(f"| {backbone_label(b)} | " + " | ".join(
             cell_text(_select(jobs, backbone=b, **{CELL_KEY: c}), "test/kp_rmse") for c in cells) + " |")
-    for b in backbones:
+    for b in dict.fromkeys(map(backbone_base, backbones)):   # once per backbone, variants or not
         if b in PAPER_TABLE_I:
             rows.append(f"| *paper, {BACKBONE_NAMES[b]}* (50 / 50 / 150 epochs, real cattle) | "
                         + " | ".join(f"*{PAPER_TABLE_I[b][c]:.2f}*" if c in PAPER_TABLE_I[b] else "" for c in cells) + " |")
@@ -47,11 +47,11 @@ def table_sampling(jobs: list[Job]) -> str:
     head = "| backbone | " + " | ".join(f"{n_of[s] or s} samples" for s in splits) + " |"
     rows = [head, "|---" * (len(splits) + 1) + "|"]
     for b in backbones:
-        rows.append(f"| {BACKBONE_NAMES.get(b, b)} | " + " | ".join(
+        rows.append(f"| {backbone_label(b)} | " + " | ".join(
             cell_text(_select(jobs, backbone=b, split=s, aug="all"), "test/loss", 1e3)
             + " / " + cell_text(_select(jobs, backbone=b, split=s, aug="none"), "test/loss", 1e3)
             for s in splits) + " |")
-    for b in backbones:
+    for b in dict.fromkeys(map(backbone_base, backbones)):
         if b in PAPER_TABLE_II:
             rows.append(f"| *paper, {BACKBONE_NAMES[b]}* (real cattle) | " + " | ".join(
                 "*{:.2f} / {:.2f}*".format(*PAPER_TABLE_II[b][s]) if s in PAPER_TABLE_II[b] else ""
@@ -72,7 +72,7 @@ def table_ablation(jobs: list[Job]) -> str:
            "held-out training-cohort scans, not augmented; test: the test cohort with the best "
            "checkpoint."]
     for b in backbones:
-        rows = [f"**{BACKBONE_NAMES.get(b, b)}**\n", "| aug | " + " | ".join(c[2] for c in cols) + " |",
+        rows = [f"**{backbone_label(b)}**\n", "| aug | " + " | ".join(c[2] for c in cols) + " |",
                 "|---" * (len(cols) + 1) + "|"]
         for a in augs:
             sel = _select(jobs, backbone=b, aug=a)
@@ -100,10 +100,10 @@ def table_robustness(jobs: list[Job]) -> str:
                      if rows_of.get(j.label)] for a in augs}
         keys = list(dict.fromkeys(k for a in augs for rs in cells[a] for k in rs))
         if not keys:
-            out.append(f"**{BACKBONE_NAMES.get(b, b)}**: no robustness results (RUN/robustness/"
+            out.append(f"**{backbone_label(b)}**: no robustness results (RUN/robustness/"
                        "robustness.json) in its jobs.")
             continue
-        lines = [f"**{BACKBONE_NAMES.get(b, b)}**\n", "| fault | severity | " + " | ".join(augs) + " |",
+        lines = [f"**{backbone_label(b)}**\n", "| fault | severity | " + " | ".join(augs) + " |",
                  "|---" * (len(augs) + 2) + "|"]
         for key in keys:
             vals = []
@@ -128,7 +128,7 @@ def table_robustness(jobs: list[Job]) -> str:
         # the paper's claim: the heat of an occluded keypoint falls (with dropout in training)
         claim = [f"*Paper's claim* (real cattle): with camera dropout in training the peak heat of a "
                  f"keypoint whose cameras are missing falls from {PAPER_HEAT_DROP[0]} to "
-                 f"{PAPER_HEAT_DROP[1]}. Here ({BACKBONE_NAMES.get(b, b)}, drop_keypoint, the "
+                 f"{PAPER_HEAT_DROP[1]}. Here ({backbone_label(b)}, drop_keypoint, the "
                  "occluded keypoint's cameras dropped): mean peak heat clean -> occluded, share "
                  "flagged (below the calibrated threshold), occluded RMSE x clean (goal: <= 1.5 x "
                  "and >= 90 % flagged):\n",
