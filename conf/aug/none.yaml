@@ -3,6 +3,9 @@
 # (semkp.augment.check_config rejects unknown keys). The other files switch parts on,
 # e.g. `aug=scale`, `aug=all`, `aug=all aug.dropout.keep_prob=0.8` (the original code).
 calibration:            # per camera: rotation about its points' centroid, and a shift
+  # The paper's size. It is several times a well-calibrated rig's residual (registration
+  # p95 ~7 mm): on the synthetic default, 0.003 rad / 0.003 m gave KPConv 0.37 cm lower
+  # test RMSE than this size (experiments/RESULTS.md, "the calibration noise's size").
   enabled: false
   rotation_sigma: 0.03  # rad, sd of each rotation-vector component
   translation_sigma: 0.02  # m, sd per axis
