@@ -24,8 +24,8 @@ def backbone_base(backbone: str) -> str:
 def backbone_label(backbone: str) -> str:
     """The row name of a backbone choice: "KPConv", or for jobs that ran other values
     than the rest (reading.split_variants) "KPConv [aug.calibration.enabled=False]"."""
-    base, _, variant = str(backbone).partition(" [")
-    return BACKBONE_NAMES.get(base, base) + (f" [{variant}" if variant else "")
+    base = backbone_base(backbone)
+    return BACKBONE_NAMES.get(base, base) + str(backbone)[len(base):]
 
 
 @dataclass
