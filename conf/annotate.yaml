@@ -13,7 +13,7 @@ predictions: null        # without ckpt: semkp.predict's NAME.json; null: ROOT/p
 host: 127.0.0.1          # 0.0.0.0 opens it to the network (no login: only on a network you trust)
 port: 8765               # 0: any free port
 device: cpu              # the model's: cpu | cuda | cuda:N | auto
-method: refined          # keypoint extraction of the model (as semkp.predict)
+method: auto          # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03             # m, neighbourhood of `refined`
 low_confidence: null     # flag peak heat below; null: the checkpoint's calibrated value, else 0.6
 seed: 0                  # subsampling of scans larger than the model's input; preprocess's seed

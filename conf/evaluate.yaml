@@ -1,5 +1,5 @@
 # python -m semkp.evaluate ckpt=PATH [data=synthetic|folder data.source.root=ROOT] [subset=test]
-#                         [input=DIR (a folder of npz instead of data)] [method=refined]
+#                         [input=DIR (a folder of npz instead of data)] [method=auto]
 # The model, its keypoint schema and its target come from the checkpoint; keypoints,
 # target, split and aug below only resolve conf/data/*'s interpolations (aug is unused:
 # evaluation never augments).
@@ -18,7 +18,7 @@ input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.
 subset: test            # test | val | train (of the DataModule; never augmented)
 out: null               # null: RUN/evaluation next to RUN/checkpoints/
 device: cpu             # cpu | cuda | cuda:N | auto
-method: refined         # extraction of the main table and pictures (both are always measured)
+method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 pck_cm: [2, 5, 10]
 n_render: 2             # renders of the best and of the worst scans

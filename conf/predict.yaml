@@ -1,4 +1,4 @@
-# python -m semkp.predict [ckpt=PATH|pretrained] input=PATH [out=DIR] [device=cuda] [method=refined]
+# python -m semkp.predict [ckpt=PATH|pretrained] input=PATH [out=DIR] [device=cuda] [method=auto]
 # Needs only the checkpoint: backbone, keypoint schema and n_points come from its meta.
 defaults:
   - override hydra/job_logging: disabled
@@ -10,7 +10,7 @@ ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoi
 input: null             # one scan (.ply / .npz) or a folder of them (or an original-layout ROOT)
 out: null               # null: INPUT_FOLDER/predictions
 device: cpu             # cpu | cuda | cuda:N | auto
-method: refined         # refined (heat-weighted mean around the peak; measured better) | argmax (the paper)
+method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 low_confidence: null    # flag keypoints whose peak heat is below; null: the checkpoint's calibrated
                         # threshold (semkp.robustness calibrate), else 0.6 (paper: 0.79 seen, 0.45 poorly seen)

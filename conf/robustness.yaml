@@ -27,7 +27,7 @@ out: null               # null: RUN/robustness for one checkpoint, logs/robustne
 limit: null             # at most this many scans (null: all)
 device: cpu             # cpu | cuda | cuda:N | auto
 min_points: null        # as predict
-method: refined         # keypoint extraction (as predict)
+method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 pck_cm: [2, 5, 10]
 seed: 0                 # the faults' draws, and the subsampling of larger scans (as predict)

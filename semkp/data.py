@@ -416,6 +416,12 @@ class KeypointDataModule(L.LightningDataModule):
         loaders = [self._loader(self._dataset(n), self.eval_batch_size, None) for n in names]
         return loaders[0] if names == ["val"] else loaders
 
+    def eval_loader(self, name: str) -> DataLoader:
+        """A loader of the `name` split (train, val, test) as evaluation reads it: every
+        point, no augmentation, in file order (the training set's items are augmented;
+        use it for val and test)."""
+        return self._loader(self._dataset(name), self.eval_batch_size, None)
+
     def test_dataloader(self) -> DataLoader:
         return self._loader(self._dataset("test"), self.eval_batch_size, None)
 

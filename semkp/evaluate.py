@@ -18,8 +18,12 @@ Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
              the low-confidence flag (confidence < threshold: the checkpoint's calibrated
              threshold unless low_confidence= is given, else 0.6): the share of keypoints
              flagged, and of the keypoints with error > 10 cm, the share flagged.
-Both keypoint extractions (argmax, refined) are measured on every run; `method` picks
-the one the main table, the per-scan ranking and the pictures use.
+  scan flags: with a keypoint shape model in the checkpoint (semkp.shape), the AUROC of
+             the decoded configuration's plausibility (its d2 under the shape model) as
+             a flag of scans with RMSE > 10 cm, beside that of the lowest peak heat.
+Every keypoint extraction (argmax, refined, and shape when the checkpoint carries a
+shape model) is measured on every run; `method` (auto: shape if there is one, else
+refined) picks the one the main table, the per-scan ranking and the pictures use.
 
 `ckpt=pretrained` evaluates the model bundled with semkp (semkp.pretrained).
 Written to `out` (default: RUN/evaluation for RUN/checkpoints/X.ckpt, and
@@ -42,31 +46,59 @@ import torch
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints, keypoint_errors_cm
+from semkp.keypoints import DEFAULT_RADIUS, METHOD_CHOICES, METHODS, confidence, extract_keypoints
 from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
 from semkp.uncertainty import BAD_ERROR_CM, auroc
 
 DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
+#: A scan whose keypoint RMSE exceeds this (cm) is one a reviewer must see (scan_flags).
+BAD_SCAN_CM = 10.0
 
 
 # ----------------------------------------------------------------------------- numbers
+def methods_of(decoder=None) -> tuple[str, ...]:
+    """The extractions evaluate measures: argmax, refined, and shape when the checkpoint
+    carries a shape decoder."""
+    return tuple(m for m in METHODS if m != "shape" or decoder is not None)
+
+
 @torch.inference_mode()
 def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
-                 keypoints: torch.Tensor, radius: float = DEFAULT_RADIUS) -> dict:
-    """One scan's raw numbers. heat, target (n, m); points (n, 3) m; keypoints (m, 3) m.
+                 keypoints: torch.Tensor, radius: float = DEFAULT_RADIUS, decoder=None) -> dict:
+    """One scan's raw numbers. heat, target (n, m); points (n, 3) m; keypoints (m, 3) m;
+    decoder: the checkpoint's semkp.shape.ShapeDecoder or None.
 
-    Returns errors {method: (m,) cm} and predicted {method: (m, 3) m} for every method,
-    confidence (m,) and heat_mse (the scan's mean squared heat error).
+    Returns errors {method: (m,) cm} and predicted {method: (m, 3) m} for every method of
+    methods_of(decoder), confidence (m,), heat_mse (the scan's mean squared heat error),
+    and with a decoder plausibility (the decoded configuration's d2) and placed (m,).
     """
     h, p = heat[None].float(), points[None].float()
     out = {"errors": {}, "predicted": {}}
-    for method in METHODS:
-        kp = extract_keypoints(h, p, method, radius)[0]
+    for method in methods_of(decoder):
+        if method == "shape":
+            d = decoder.decode(h, p, radius)[0]
+            kp = torch.from_numpy(d.keypoints).to(p)
+            out["plausibility"], out["placed"] = float(d.d2), d.placed
+        else:
+            kp = extract_keypoints(h, p, method, radius)[0]
         out["predicted"][method] = kp.cpu().numpy()
-        out["errors"][method] = keypoint_errors_cm(h, p, keypoints[None], method, radius)[0].cpu().numpy()
+        out["errors"][method] = ((kp.float() - keypoints.float()).norm(dim=-1).double() * 100.0).cpu().numpy()
     out["confidence"] = confidence(h)[0].double().cpu().numpy()
     out["heat_mse"] = float((heat.double() - target.double()).square().mean())
+    return out
+
+
+def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.ndarray | None,
+               limit_cm: float = BAD_SCAN_CM) -> dict:
+    """How well a per-scan score flags scans with RMSE > limit_cm: AUROC of the shape
+    model's d2 (plausibility; higher = flagged) and of the lowest peak heat (1 - min
+    confidence over the keypoints). per_scan_rmse (S,) cm, conf (S, m)."""
+    bad = np.asarray(per_scan_rmse) > limit_cm
+    out = {"limit_cm": float(limit_cm), "n_scans": int(bad.size), "n_bad": int(bad.sum()),
+           "auroc_peak_heat": auroc(1.0 - np.asarray(conf).min(1), bad)}
+    if plausibility is not None:
+        out["auroc_plausibility"] = auroc(np.asarray(plausibility, np.float64), bad)
     return out
 
 
@@ -146,6 +178,13 @@ def markdown(summary: dict, extraction: dict, method: str, pck_cm: Sequence[floa
                 f"{u.get('low_confidence_source', 'given')}): {f(u['flagged_share'], 3)} of the "
                 f"keypoints flagged; of those with error > {BAD_ERROR_CM:g} cm, "
                 f"{f(u['bad_flagged_share'], 3)} flagged."]
+    flags = summary.get("scan_flags")
+    if flags:
+        line_ = (f"Scans with RMSE > {flags['limit_cm']:g} cm: {flags['n_bad']} of {flags['n_scans']}; "
+                 f"AUROC of the lowest peak heat as their flag {f(flags['auroc_peak_heat'], 3)}")
+        if "auroc_plausibility" in flags:
+            line_ += f", of the shape model's plausibility (d2) {f(flags['auroc_plausibility'], 3)}"
+        out += ["", line_ + "."]
     out.append("")
     return "\n".join(out)
 
@@ -211,8 +250,10 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
     n_render, seed, progress, low_confidence = int(o["n_render"]), int(o["seed"]), bool(o["progress"]), o["low_confidence"]
     from tqdm import tqdm
     from semkp import viz
-    if method not in METHODS:
-        raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
+    if method not in METHOD_CHOICES:
+        raise SemkpError(f"method={method}: expected one of {', '.join(METHOD_CHOICES)}")
+    method = predictor.method_of(method)
+    methods = methods_of(predictor.decoder)
     names = list(predictor.schema.names)
     dev = predictor.device
     threshold, source = low_confidence_of(predictor.meta, low_confidence)
@@ -232,18 +273,19 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         with torch.inference_mode():
             heat = predictor.net(pts[None], None)[0]
         r = scan_metrics(heat, pts, torch.from_numpy(item["target"][sel]).to(dev),
-                         torch.from_numpy(item["keypoints"]).to(dev), radius)
+                         torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder)
         r["name"], r["index"] = item["name"], i
         rows.append(r)
     if not rows:
         raise SemkpError(f"no scan could be evaluated ({len(failed)} failed)")
     conf = np.stack([r["confidence"] for r in rows])
     mse = np.array([r["heat_mse"] for r in rows])
-    errs = {m_: np.stack([r["errors"][m_] for r in rows]) for m_ in METHODS}
+    errs = {m_: np.stack([r["errors"][m_] for r in rows]) for m_ in methods}
     summary = summarize(errs[method], conf, mse, names, pck_cm, threshold)
     summary["uncertainty"]["low_confidence_source"] = source
-    extraction = {m_: summarize(errs[m_], conf, mse, names, pck_cm)["overall"] for m_ in METHODS}
+    extraction = {m_: summarize(errs[m_], conf, mse, names, pck_cm)["overall"] for m_ in methods}
     per_scan_rmse = np.sqrt(np.mean(errs[method] ** 2, axis=1))
+    plaus = np.array([r["plausibility"] for r in rows]) if predictor.decoder is not None else None
     order = np.argsort(per_scan_rmse, kind="stable")
     k = max(0, min(int(n_render), len(rows)))
     best, worst = order[:k].tolist(), order[::-1][:k].tolist()
@@ -252,8 +294,10 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         "failed": failed, "method": method, "radius_m": float(radius),
         "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
         "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
+        "scan_flags": scan_flags(per_scan_rmse, conf, plaus),
     }
-    md = markdown(summary, extraction, method, pck_cm, len(rows), title)
+    md = markdown({**summary, "scan_flags": result["scan_flags"]}, extraction, method, pck_cm,
+                  len(rows), title)
 
     # Pictures first (in memory), then every file; each file is atomic.
     pictures = {"error_vs_confidence.png": viz.figure_png(viz.error_confidence_figure(
@@ -280,13 +324,14 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         t.write_text(json.dumps(_json_safe(result), indent=2, allow_nan=False) + "\n")
     with io.atomic_path(out_dir / "metrics.md") as t:
         t.write_text(md)
-    header = ["scan", "heat_mse", "rmse_cm"] + [f"{m_}_err_cm_{n}" for m_ in METHODS for n in names] \
-        + [f"confidence_{n}" for n in names]
+    header = ["scan", "heat_mse", "rmse_cm"] + [f"{m_}_err_cm_{n}" for m_ in methods for n in names] \
+        + [f"confidence_{n}" for n in names] + (["plausibility"] if plaus is not None else [])
     lines = [",".join(header)]
     for i, r in enumerate(rows):
         vals = [r["name"], f"{r['heat_mse']:.6g}", f"{per_scan_rmse[i]:.4f}"]
-        vals += [f"{v:.4f}" for m_ in METHODS for v in r["errors"][m_]]
+        vals += [f"{v:.4f}" for m_ in methods for v in r["errors"][m_]]
         vals += [f"{v:.4f}" for v in r["confidence"]]
+        vals += [f"{plaus[i]:.4f}"] if plaus is not None else []
         lines.append(",".join(vals))
     with io.atomic_path(out_dir / "per_scan.csv") as t:
         t.write_text("\n".join(lines) + "\n")
@@ -304,8 +349,8 @@ def evaluate(cfg) -> dict:
         raise SemkpError("evaluate needs ckpt=PATH (a checkpoint written by semkp.train) or "
                          "ckpt=pretrained (the bundled model)")
     method, radius = str(cfg.method), float(cfg.radius)
-    if method not in METHODS:
-        raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
+    if method not in METHOD_CHOICES:
+        raise SemkpError(f"method={method}: expected one of {', '.join(METHOD_CHOICES)}")
     if not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"))

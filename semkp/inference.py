@@ -4,7 +4,7 @@ predict, evaluate, robustness and annotate (and train's `init_from`) load models
 - `resolve_checkpoint`: a `ckpt=` value (a path, or `pretrained` for the bundled model);
 - `read_checkpoint`: the checkpoint dict, checked to be semkp's, safely (weights_only);
 - `load_model` -> `Predictor`: the backbone rebuilt from the checkpoint's meta alone (no
-  training config), with the keypoint schema, the point count it was trained on and the
+  training config), with the keypoint schema, its keypoint shape decoder if it has one, the point count it was trained on and the
   fewest points it accepts (the backbone's own `min_points`);
 - `input_rows`: which rows of a scan the model sees (preprocess's seeded subset);
 - `low_confidence_of`: the low-confidence threshold (override, calibrated, or 0.6).
@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
+from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index, resolve_method
 from semkp.scan import KeypointSchema
 
 #: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).
@@ -101,6 +101,20 @@ def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
     return ckpt
 
 
+def update_checkpoint_meta(path: str | Path, updates: dict) -> None:
+    """Set `updates` (plain values) in a checkpoint's hyper_parameters.meta, atomically;
+    the rest of the file is unchanged. A bundled-weights file is not rewritten in place."""
+    from semkp.io import atomic_path
+    path = resolve_checkpoint(path)
+    ckpt = read_checkpoint(path)
+    if ckpt.get("semkp_bundle"):
+        raise SemkpError("a bundled-weights file is not rewritten in place; re-export it "
+                         "(python -m semkp.pretrained.export)", path)
+    ckpt["hyper_parameters"]["meta"].update(updates)
+    with atomic_path(path) as tmp:
+        torch.save(ckpt, tmp)
+
+
 def low_confidence_of(meta: dict | None, override: float | None = None) -> tuple[float, str]:
     """(threshold, where it came from): `override` when given ("override"), else the
     checkpoint meta's calibrated `low_confidence` ("checkpoint"), else 0.6 ("default")."""
@@ -126,15 +140,39 @@ class Predictor:
     n_points: int
     min_points: int
     path: Path | None = None
+    decoder: object | None = None  # semkp.shape.ShapeDecoder of the meta, or None
+
+    def method_of(self, method: str) -> str:
+        """A `method=` value -> the extraction used (`auto`: shape if this checkpoint
+        carries a shape model, else refined; semkp.keypoints.resolve_method)."""
+        return resolve_method(method, self.decoder)
 
     @torch.inference_mode()
-    def predict(self, points: np.ndarray, method: str = "refined",
+    def keypoints_of(self, heat: torch.Tensor, points: torch.Tensor, method: str = "auto",
+                     radius: float = DEFAULT_RADIUS) -> dict:
+        """heat (1, n, m), points (1, n, 3) -> dict: keypoints (m, 3), method (the one
+        used), plausibility (the configuration's d2 under the shape model, higher is
+        less plausible; None without one) and placed (m,) bool (keypoints placed from
+        the others by the shape decoder)."""
+        method = self.method_of(method)
+        m = heat.shape[-1]
+        if method == "shape":
+            d = self.decoder.decode(heat, points, radius)[0]
+            return {"keypoints": d.keypoints.astype(np.float32), "method": method,
+                    "plausibility": float(d.d2), "placed": d.placed.copy()}
+        kp = extract_keypoints(heat, points, method, radius)[0].float().cpu().numpy()
+        plaus = None if self.decoder is None else float(self.decoder.model.d2(kp.astype(np.float64)))
+        return {"keypoints": kp, "method": method, "plausibility": plaus,
+                "placed": np.zeros(m, dtype=bool)}
+
+    @torch.inference_mode()
+    def predict(self, points: np.ndarray, method: str = "auto",
                 radius: float = DEFAULT_RADIUS) -> dict:
-        """points (n, 3) -> dict: heat (n, m), keypoints (m, 3), confidence (m,), peak (m,)."""
+        """points (n, 3) -> dict: heat (n, m), confidence (m,), peak (m,), and
+        keypoints_of's keypoints (m, 3), method, plausibility, placed."""
         x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
         h = self.net(x, None)
-        return {"heat": h[0].float().cpu().numpy(),
-                "keypoints": extract_keypoints(h, x, method, radius)[0].cpu().numpy(),
+        return {"heat": h[0].float().cpu().numpy(), **self.keypoints_of(h, x, method, radius),
                 "confidence": confidence(h)[0].cpu().numpy(),
                 "peak": peak_index(h)[0].cpu().numpy()}
 
@@ -191,8 +229,18 @@ def load_model(ckpt_path: str | Path, device: str = "cpu",
         min_points = own(n_points) if callable(own) else max(1, n_points // 10)
     # whatever is asked, a cloud needs NET_MIN_POINTS (PointNet++'s feature propagation
     # interpolates from 3 neighbours; fewer gave a bare ValueError deep in the network)
+    decoder = None
+    if meta.get("shape_decoder"):  # fitted by training (or python -m semkp.shape)
+        from semkp.shape import ShapeDecoder
+        try:
+            decoder = ShapeDecoder.from_meta(meta["shape_decoder"])
+        except SemkpError as e:
+            raise SemkpError(str(e), path) from None
+        if decoder.model.m != schema.m:
+            raise SemkpError(f"checkpoint meta: shape model of {decoder.model.m} keypoints for "
+                             f"a schema of {schema.m}", path)
     return Predictor(net=net, schema=schema, meta=meta, device=dev, n_points=n_points,
-                     min_points=max(int(min_points), NET_MIN_POINTS), path=path)
+                     min_points=max(int(min_points), NET_MIN_POINTS), path=path, decoder=decoder)
 
 
 # ----------------------------------------------------------------------------- inputs

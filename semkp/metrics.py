@@ -17,7 +17,8 @@ from semkp.keypoints import DEFAULT_RADIUS, argmax_keypoints, keypoint_errors_cm
 
 class KeypointError(Metric):
     """Keypoint RMSE (cm), per-keypoint RMSE (cm) and PCK at given radii (cm), of the
-    keypoints a method extracts (argmax by default, the paper's).
+    keypoints a method extracts (argmax by default, the paper's; `shape` needs
+    `.decoder`).
 
     RMSE = sqrt(mean over scans and keypoints of |k_pred - k_true|^2).
     PCK@r = share of (scan, keypoint) pairs with error <= r.
@@ -31,13 +32,16 @@ class KeypointError(Metric):
         super().__init__(**kw)
         self.m, self.pck_cm = m, tuple(float(r) for r in pck_cm)
         self.method, self.radius = method, float(radius)
+        # method "shape": the semkp.shape.ShapeDecoder, set once it is fitted (training
+        # fits it at the end of fit, on the training split; semkp.module.on_test_start)
+        self.decoder = None
         self.add_state("sq_sum", torch.zeros(m, dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("hits", torch.zeros(len(self.pck_cm), dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("count", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
 
     def update(self, heat: torch.Tensor, points: torch.Tensor, keypoints: torch.Tensor) -> None:
         """heat (B,n,m), points (B,n,3) metres, keypoints (B,m,3) metres."""
-        err = keypoint_errors_cm(heat, points, keypoints, self.method, self.radius)  # (B, m) cm
+        err = keypoint_errors_cm(heat, points, keypoints, self.method, self.radius, self.decoder)  # (B, m) cm
         self.sq_sum += err.square().sum(0)
         self.count += err.shape[0]
         radii = torch.tensor(self.pck_cm, dtype=err.dtype, device=err.device)

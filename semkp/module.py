@@ -68,7 +68,7 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
-                 refine_radius: float, meta: dict | None = None):
+                 refine_radius: float, shape_decoder: bool = True, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -88,6 +88,8 @@ class KeypointModule(L.LightningModule):
         # test/kp_rmse (argmax, the paper's) and test/refined/kp_rmse (semkp.keypoints)
         self.test_kp = KeypointError(m, pck_cm)
         self.test_kp_refined = KeypointError(m, pck_cm, method="refined", radius=refine_radius)
+        # test/shape/*: semkp.shape's decoder, fitted when testing starts (_prepare_decoder)
+        self.test_kp_shape = KeypointError(m, pck_cm, method="shape", radius=refine_radius)
         self.val_kp_best = MinMetric()
         # the test cohort's curve per epoch (data.test_curve): never used to pick a model
         self.test_curve_loss = MeanMetric()
@@ -189,6 +191,32 @@ class KeypointModule(L.LightningModule):
 
     def on_test_start(self) -> None:
         self._record_data_meta()
+        self._prepare_decoder()
+
+    def _prepare_decoder(self) -> None:
+        """The keypoint shape decoder of test/shape/*: the meta's (a checkpoint that
+        carries one), else, with `shape_decoder` on, fitted now on the training split's
+        annotations, its weight chosen on the validation split with the weights being
+        tested (Lightning has loaded the best checkpoint), and put into the meta, which
+        semkp.train then writes into the checkpoint files."""
+        from semkp.shape import ShapeDecoder
+        meta = self.hparams.get("meta")
+        self.test_kp_shape.decoder = None
+        if not isinstance(meta, dict):
+            return
+        if meta.get("shape_decoder"):
+            self.test_kp_shape.decoder = ShapeDecoder.from_meta(meta["shape_decoder"])
+            return
+        dm = getattr(self.trainer, "datamodule", None)
+        files = getattr(dm, "files", None) or {}
+        if not self.hparams.get("shape_decoder", True) or not files.get("train") or not files.get("val"):
+            return  # switched off, or no validation split to choose its weight on
+        from semkp.shape.fit import fit_decoder
+        decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
+                                      dm.schema.flip_permutation, self.device)
+        meta["shape_decoder"] = decoder.to_meta()
+        meta["shape_decoder_fit"] = report
+        self.test_kp_shape.decoder = decoder
 
     def on_train_start(self) -> None:
         self.val_kp_best.reset()  # the sanity check must not count as an epoch
@@ -242,11 +270,15 @@ class KeypointModule(L.LightningModule):
         self.test_loss(loss, weight=b)
         self.test_kp.update(heat, batch["points"], batch["keypoints"])
         self.test_kp_refined.update(heat, batch["points"], batch["keypoints"])
+        if self.test_kp_shape.decoder is not None:
+            self.test_kp_shape.update(heat, batch["points"], batch["keypoints"])
         self.log("test/loss", self.test_loss, on_step=False, on_epoch=True, batch_size=b)
 
     def on_test_epoch_end(self) -> None:
         self._log_keypoint_metrics("test", self.test_kp)
         self._log_keypoint_metrics("test/refined", self.test_kp_refined)
+        if self.test_kp_shape.update_called:
+            self._log_keypoint_metrics("test/shape", self.test_kp_shape)
 
     def _log_keypoint_metrics(self, stage: str, metric: KeypointError) -> dict:
         res = metric.compute()

@@ -11,8 +11,13 @@ original layout (ROOT/clouds, ROOT/preprocessed_data) is read from those subfold
 Per scan NAME, written to `out` (default: INPUT_FOLDER/predictions):
     NAME.csv   the keypoints, m rows "x,y,z" in schema order (the annotation format)
     NAME.json  per keypoint: name, position, confidence (peak predicted heat, [0, 1]),
-               low_confidence (confidence < low_confidence threshold), peak point index;
-               with tta=K > 1 also spread_cm (how far the K views' answers scatter)
+               low_confidence (confidence < low_confidence threshold), peak point index,
+               placed (put where the others say by the shape decoder: its heat had no
+               support); with tta=K > 1 also spread_cm (how far the K views' answers
+               scatter). Per scan: method (the extraction used; method=auto, the
+               default, is `shape` when the checkpoint carries a keypoint shape model,
+               else `refined`) and plausibility (the configuration's d2 under that shape
+               model: higher is less like an animal; null without one)
     NAME.ply   every point of the input scan, coloured by predicted heat (each point in
                its hottest keypoint's colour, blended from grey by that heat; a point
                the model did not see, in a subsampled scan, takes the heat of its
@@ -52,7 +57,7 @@ import numpy as np
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import METHODS
+from semkp.keypoints import METHOD_CHOICES
 from semkp.scan import KeypointSchema
 from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
@@ -134,6 +139,9 @@ class ScanPrediction:
     seconds: float = 0.0
     spread: np.ndarray | None = None   # (m,) metres, the tta views' spread (tta > 1)
     tta: int = 1
+    method: str = "refined"            # the extraction used (method=auto resolved)
+    plausibility: float | None = None  # d2 under the checkpoint's shape model (None: none)
+    placed: np.ndarray | None = None   # (m,) bool: placed from the others (method shape)
 
 
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
@@ -147,10 +155,13 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
                     "peak_point": int(p.peak[j])})
         if p.tta > 1 and p.spread is not None:
             kps[-1]["spread_cm"] = round(float(p.spread[j]) * 100.0, 4)
+        if p.placed is not None:
+            kps[-1]["placed"] = bool(p.placed[j])
     return {"scan": p.name, "source": str(p.source), "checkpoint": str(ckpt) if ckpt else None,
             "n_points_input": int(p.n_input), "n_points_used": int(p.n_used or p.points.shape[0]),
             "n_points_written": int(p.points.shape[0]),
-            "method": method, "radius_m": float(radius) if method == "refined" else None,
+            "method": p.method, "radius_m": float(radius) if p.method in ("refined", "shape") else None,
+            "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "low_confidence_threshold": float(threshold),
             "low_confidence_source": threshold_source, "tta": int(p.tta),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
@@ -223,7 +234,8 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
     return ScanPrediction(name=path.stem, source=path, points=pts, heat=heat,
                           keypoints=r["keypoints"], confidence=r["confidence"], peak=peak,
                           n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0,
-                          spread=r["spread"], tta=r["k"])
+                          spread=r["spread"], tta=r["k"], method=r["method"],
+                          plausibility=r["plausibility"], placed=r["placed"])
 
 
 @dataclass
@@ -277,9 +289,9 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                                                  bool(o["tta_mirror"]))
     from tqdm import tqdm
     t0 = time.perf_counter()
-    if method not in METHODS:
-        raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
-    if method == "refined" and not radius > 0:
+    if method not in METHOD_CHOICES:
+        raise SemkpError(f"method={method}: expected one of {', '.join(METHOD_CHOICES)}")
+    if method != "argmax" and not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     if int(tta) < 1:
         raise SemkpError(f"tta={tta}: expected a number of views >= 1 (1: the single pass)")
@@ -288,6 +300,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points)
     log(model_line(predictor))
+    predictor.method_of(method)  # method=shape without a shape model: one line, before any scan
     threshold, source = low_confidence_of(predictor.meta, low_confidence)
     out_dir = Path(out).expanduser() if out not in (None, "") else default_out_dir(Path(inp))
     summary = PredictSummary()

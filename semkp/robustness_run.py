@@ -20,7 +20,7 @@ import numpy as np
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.faults import Fault, FaultSettings, apply_fault, fault_list, fault_rng, settings_from_config
-from semkp.keypoints import METHODS
+from semkp.keypoints import METHOD_CHOICES
 from semkp.inference import Predictor, input_rows
 from semkp.scan import Scan
 
@@ -62,8 +62,8 @@ class Options:
             raise SemkpError(f"robustness config: missing {', '.join(missing)} (see conf/robustness.yaml)")
         layout = CameraLayout.from_config(node["cameras"]) if node.get("cameras") else None
         method = str(node["method"])
-        if method not in METHODS:
-            raise SemkpError(f"method={method}: expected one of {', '.join(METHODS)}")
+        if method not in METHOD_CHOICES:
+            raise SemkpError(f"method={method}: expected one of {', '.join(METHOD_CHOICES)}")
         radius = float(node["radius"])
         if not radius > 0:
             raise SemkpError(f"radius={radius}: expected a positive number of metres")

@@ -176,6 +176,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 best = None  # fast_dev_run saves no checkpoint: test the weights in memory
             trainer.test(model, datamodule=datamodule, ckpt_path=best)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
+            if trainer.global_rank == 0:
+                _store_shape_decoder(model, output_dir)
         if cfg.get("robustness"):  # experiment=robustness: calibrate the flag, run the faults
             from semkp.robustness import after_training
             metrics.update(after_training(cfg, trainer, datamodule))
@@ -187,6 +189,21 @@ def train(cfg: DictConfig) -> dict[str, float]:
             except Exception:  # pragma: no cover - never hide the run's own error
                 log.exception("could not close logger %s", type(lg).__name__)
     return metrics
+
+
+def _store_shape_decoder(model, output_dir: Path) -> None:
+    """Write the shape decoder fitted when testing (semkp.module._prepare_decoder) into
+    the run's checkpoints, so predict / evaluate / robustness / annotate decode with it."""
+    from semkp.inference import update_checkpoint_meta
+    meta = model.hparams.get("meta") or {}
+    if not meta.get("shape_decoder"):
+        return
+    keys = {k: meta[k] for k in ("shape_decoder", "shape_decoder_fit") if k in meta}
+    for path in sorted((output_dir / "checkpoints").glob("*.ckpt")):
+        update_checkpoint_meta(path, keys)
+    fit = meta.get("shape_decoder_fit") or {}
+    log.info("shape decoder: weight %s, missing heat %.3f (validation RMSE by weight: %s)",
+             fit.get("weight"), fit.get("missing_heat", float("nan")), fit.get("val_rmse_cm_by_weight"))
 
 
 # ----------------------------------------------------------------------------- resume

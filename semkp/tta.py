@@ -20,7 +20,7 @@ import zlib
 
 import numpy as np
 
-from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
+from semkp.keypoints import DEFAULT_RADIUS, confidence, peak_index
 from semkp.uncertainty import keypoint_spread
 
 #: Share of the points each extra view keeps.
@@ -35,7 +35,7 @@ def mirror_x(points: np.ndarray, centre_x: float) -> np.ndarray:
 
 
 def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = DEFAULT_FRACTION,
-                  mirror: bool = True, seed: int = 0, name: str = "", method: str = "refined",
+                  mirror: bool = True, seed: int = 0, name: str = "", method: str = "auto",
                   radius: float = DEFAULT_RADIUS) -> dict:
     """points (n, 3) -> dict as `Predictor.predict` (heat (n, m), keypoints (m, 3),
     confidence (m,), peak (m,)) plus views (K, m, 3) each view's keypoints, spread (m,)
@@ -77,6 +77,6 @@ def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = D
     h = torch.from_numpy(heat)[None]
     x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None]
     views = np.stack(views)
-    return {"heat": heat, "keypoints": extract_keypoints(h, x, method, radius)[0].numpy(),
+    return {"heat": heat, **predictor.keypoints_of(h, x, method, radius),
             "confidence": confidence(h)[0].numpy(), "peak": peak_index(h)[0].numpy(),
             "views": views, "spread": keypoint_spread(views), "k": k, "single": first}

@@ -70,14 +70,14 @@ def leg_errors_cm(predictor, scan, legs: np.ndarray) -> dict:
     """Per method, the (4,) leg-top errors (cm) and the (2,) hip/neck errors of one scan."""
     import torch
 
-    from semkp.keypoints import METHODS, extract_keypoints
+    from semkp.keypoints import extract_keypoints
     from semkp.inference import input_rows
     rows = input_rows(len(scan.points), scan.name, predictor.n_points, predictor.min_points)
     x = torch.from_numpy(np.ascontiguousarray(scan.points[rows], np.float32))[None]
     with torch.inference_mode():
         h = predictor.net(x.to(predictor.device), None)
         out = {}
-        for method in METHODS:
+        for method in ("argmax", "refined"):  # the study's two columns (it predates semkp.shape)
             kp = extract_keypoints(h, x.to(predictor.device), method)[0].cpu().numpy()
             err = 100 * np.linalg.norm(kp - scan.keypoints, axis=1)
             out[method] = err

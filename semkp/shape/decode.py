@@ -1,0 +1,252 @@
+"""The shape decoder: the configuration of keypoints that is both hot and forms an animal.
+
+    heat (n, m) in [0, 1], points (n, 3) metres, a ShapeModel
+      -> keypoints (m, 3) metres, the chosen points, which keypoints were placed from the
+         others, and the configuration's plausibility (d2 under the shape model)
+
+1. Candidates: per keypoint, the modes of its heat: the hottest of its `top_points`
+   hottest points, then greedily the hottest one farther than `nms_radius` from every
+   mode taken, up to `n_candidates`, keeping modes with at least `min_relative_heat` of
+   the peak. Each mode is refined as `refined` refines the argmax (the heat-weighted mean
+   of the points within `radius`), so the search scores the positions it will return.
+   One more candidate per keypoint is "placed": the conditional mean of the shape model
+   given the other keypoints, for a keypoint whose heat has no support (its cameras
+   missing). At most one keypoint of a configuration is placed.
+2. Energy of a configuration: sum_j -log heat_j + weight * d2 / 2, with a placed keypoint
+   costing -log missing_heat. d2 >= 0, so the sum of unary costs is a lower bound of the
+   energy: configurations are scored in order of that bound, in chunks, and the search
+   stops when the bound of the next one exceeds the best energy found. The result is the
+   exact minimum over all candidate combinations (branch and bound on a sorted list),
+   not a descent from the argmax.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import torch
+
+from semkp.errors import SemkpError
+from semkp.shape.model import ShapeModel
+
+#: Heat below this counts as this (the unary -log heat stays finite).
+HEAT_EPS = 1e-4
+#: Configurations scored at once in the branch-and-bound search.
+CHUNK = 4096
+
+
+@dataclass
+class DecoderSettings:
+    """The decoder's knobs. `weight` and `missing_heat` are chosen on the validation
+    split by training (semkp.shape.fit.choose_settings) and stored in the checkpoint."""
+
+    weight: float = 1.0            # of the shape term d2 / 2 against -log heat
+    missing_heat: float = 0.05     # the heat a placed keypoint is charged as
+    n_candidates: int = 6          # heat modes per keypoint
+    nms_radius: float = 0.08       # metres between two modes of one keypoint
+    min_relative_heat: float = 0.1 # a mode below this share of the peak is not a candidate
+    top_points: int = 512          # hottest points per keypoint searched for modes
+    radius: float = 0.03           # metres: the sub-point refinement (as `refined`)
+
+    def check(self) -> "DecoderSettings":
+        if not self.weight >= 0:
+            raise SemkpError(f"shape decoder: weight = {self.weight}, expected >= 0")
+        if not 0 < self.missing_heat <= 1:
+            raise SemkpError(f"shape decoder: missing_heat = {self.missing_heat}, expected in (0, 1]")
+        if int(self.n_candidates) < 1 or int(self.top_points) < 1:
+            raise SemkpError("shape decoder: n_candidates and top_points must be >= 1")
+        if not self.radius > 0 or not self.nms_radius > 0:
+            raise SemkpError("shape decoder: radius and nms_radius must be positive metres")
+        return self
+
+    def to_meta(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> "DecoderSettings":
+        known = {k: meta[k] for k in cls.__dataclass_fields__ if k in meta}
+        return cls(**known).check()
+
+
+@dataclass
+class Candidates:
+    """Per keypoint j: positions[j] (k_j, 3) metres (refined), index[j] (k_j,) rows of
+    the cloud, unary[j] (k_j,) = -log heat of the mode."""
+
+    positions: list
+    index: list
+    unary: list
+    peak: np.ndarray = field(default=None)  # (m,) the argmax heat of each keypoint
+
+
+@dataclass
+class Decoded:
+    """keypoints (m, 3) metres; index (m,) the chosen point per keypoint (-1: placed);
+    placed (m,) bool; d2 the chosen configuration's squared Mahalanobis distance under
+    the shape model (its plausibility: higher is less plausible); energy; evaluated: how
+    many configurations the search scored."""
+
+    keypoints: np.ndarray
+    index: np.ndarray
+    placed: np.ndarray
+    d2: float
+    energy: float
+    evaluated: int
+
+
+def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings) -> Candidates:
+    """heat (n, m), points (n, 3) (torch, one scan) -> Candidates (numpy)."""
+    h = heat.float().clamp(0.0, 1.0)
+    p = points.float()
+    n, m = h.shape
+    t = min(int(s.top_points), n)
+    vals, rows = torch.topk(h, t, dim=0)                                   # (t, m)
+    pos = p[rows]                                                          # (t, m, 3)
+    alive = torch.ones(t, m, dtype=torch.bool)
+    picks, pick_vals = [], []
+    floor = vals[0] * float(s.min_relative_heat)                           # (m,)
+    r2 = float(s.nms_radius) ** 2
+    cols = torch.arange(m)
+    for _ in range(int(s.n_candidates)):  # a loop over modes (<= 6), vectorised over keypoints
+        score = torch.where(alive, vals, torch.full_like(vals, -1.0))
+        k = score.argmax(0)                                                # (m,)
+        v = score[k, cols]
+        ok = (v >= floor) & (v >= 0)
+        picks.append(torch.where(ok, rows[k, cols], torch.full_like(k, -1)))
+        pick_vals.append(v)
+        d2 = (pos - pos[k, cols].unsqueeze(0)).square().sum(-1)           # (t, m)
+        alive &= ~(d2 < r2)
+    picks = torch.stack(picks, 1)                                          # (m, K)
+    pick_vals = torch.stack(pick_vals, 1)
+    valid = picks >= 0
+    # refine every candidate at once: heat-weighted mean of its channel within radius
+    flat = picks.clamp_min(0).reshape(-1)                                  # (m*K,)
+    chan = cols.repeat_interleave(picks.shape[1])
+    centre = p[flat]                                                       # (mK, 3)
+    # |p|^2 - 2 p.c + |c|^2 by one matrix product: in float32 its error (~1e-7 m^2) moves
+    # the 3 cm ball's edge by micrometres, and it is ~10x faster than differences
+    d2 = (p.square().sum(1, keepdim=True) - 2.0 * p @ centre.T
+          + centre.square().sum(1).unsqueeze(0))                           # (n, mK)
+    w = h[:, chan] * (d2 <= float(s.radius) ** 2)
+    tot = w.sum(0)
+    mean = (w.T @ p) / tot.clamp_min(1e-12).unsqueeze(-1)
+    refined = torch.where((tot > 0).unsqueeze(-1), mean, centre).reshape(m, -1, 3)
+    positions, index, unary = [], [], []
+    for j in range(m):
+        keep = valid[j]
+        positions.append(refined[j][keep].double().numpy())
+        index.append(picks[j][keep].numpy())
+        unary.append(-np.log(np.maximum(pick_vals[j][keep].double().numpy(), HEAT_EPS)))
+    return Candidates(positions, index, unary, peak=vals[0].double().numpy())
+
+
+def search(cands: Candidates, model: ShapeModel, s: DecoderSettings) -> Decoded:
+    """The exact minimum-energy configuration over the candidates (branch and bound)."""
+    m = model.m
+    if len(cands.positions) != m:
+        raise SemkpError(f"shape decoder: {len(cands.positions)} keypoint channels, the shape "
+                         f"model has {m}")
+    miss_cost = -np.log(float(s.missing_heat))
+    # option o of keypoint j: o < k_j a candidate, o == k_j placed
+    sizes = [len(u) + 1 for u in cands.unary]
+    unary_opts = [np.append(u, miss_cost) for u in cands.unary]
+    grid = np.zeros(sizes)
+    for j, u in enumerate(unary_opts):
+        grid = grid + u.reshape([-1 if i == j else 1 for i in range(m)])
+    flat = grid.reshape(-1)
+    # the argmax configuration's energy bounds the best from above: only configurations
+    # whose unary sum lies below it can win, and only those are sorted and scored
+    first = np.zeros((1, m), dtype=np.int64)
+    e0, X0, d20 = _score(first, flat[:1], cands, model, s, sizes)
+    best_e, best = float(e0[0]), (first[0], X0[0], float(d20[0]))
+    evaluated = 1
+    one_placed = _one_placed_mask(sizes)
+    open_ = (flat < best_e) & one_placed
+    open_[0] = False
+    while True:
+        todo = np.flatnonzero(open_)
+        if len(todo) == 0:
+            break  # every configuration left has a lower bound above the best energy
+        if len(todo) > CHUNK:  # the CHUNK lowest bounds first, unsorted among themselves
+            todo = todo[np.argpartition(flat[todo], CHUNK)[:CHUNK]]
+        open_[todo] = False
+        codes = np.stack(np.unravel_index(todo, sizes), 1)                # (C, m)
+        e, X, d2 = _score(codes, flat[todo], cands, model, s, sizes)
+        evaluated += len(e)
+        i = int(np.argmin(e))
+        if e[i] < best_e:
+            best_e, best = float(e[i]), (codes[i], X[i], float(d2[i]))
+            open_ &= flat < best_e
+    code, X, d2 = best
+    placed = code == np.asarray(sizes) - 1
+    index = np.array([-1 if placed[j] else int(cands.index[j][code[j]]) for j in range(m)])
+    return Decoded(keypoints=X, index=index, placed=placed, d2=d2, energy=best_e, evaluated=evaluated)
+
+
+def _one_placed_mask(sizes: list) -> np.ndarray:
+    """(prod sizes,) bool: configurations with at most one placed keypoint (the last
+    option of each keypoint)."""
+    count = np.zeros(sizes, dtype=np.int8)
+    m = len(sizes)
+    for j, k in enumerate(sizes):
+        last = np.zeros(k, dtype=np.int8)
+        last[-1] = 1
+        count = count + last.reshape([-1 if i == j else 1 for i in range(m)])
+    return (count <= 1).reshape(-1)
+
+
+def _score(codes: np.ndarray, lower: np.ndarray, cands: Candidates, model: ShapeModel,
+           s: DecoderSettings, sizes: list):
+    """Energies of configurations `codes` (C, m): (energy (C,), X (C, m, 3), d2 (C,))."""
+    C, m = codes.shape
+    X = np.zeros((C, m, 3))
+    placed_col = np.full(C, -1)
+    for j in range(m):  # a loop over keypoints (m = 6), vectorised over configurations
+        is_placed = codes[:, j] == sizes[j] - 1
+        placed_col[is_placed] = j
+        if sizes[j] > 1:
+            X[~is_placed, j] = cands.positions[j][codes[~is_placed, j]]
+    for j in range(m):
+        rows = placed_col == j
+        if rows.any():
+            X[rows, j] = model.place_missing(X[rows], j)
+    d2 = model.d2(X, 0)
+    return lower + float(s.weight) * 0.5 * d2, X, d2
+
+
+def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
+                settings: DecoderSettings) -> Decoded:
+    """heat (n, m), points (n, 3) of one scan -> Decoded."""
+    return search(find_candidates(heat, points, settings), model, settings)
+
+
+@dataclass
+class ShapeDecoder:
+    """A shape model with its decoder settings: what `method=shape` needs."""
+
+    model: ShapeModel
+    settings: DecoderSettings
+
+    def decode(self, heat: torch.Tensor, points: torch.Tensor,
+               radius: float | None = None) -> list[Decoded]:
+        """heat (B, n, m), points (B, n, 3) -> one Decoded per scan. `radius` (metres)
+        overrides the stored refinement radius (a command's radius=)."""
+        s = self.settings if radius is None else replace(self.settings, radius=float(radius))
+        with torch.no_grad():
+            h, p = heat.detach().float().cpu(), points.detach().float().cpu()
+            return [decode_scan(h[b], p[b], self.model, s) for b in range(h.shape[0])]
+
+    def keypoints(self, heat: torch.Tensor, points: torch.Tensor,
+                  radius: float | None = None) -> torch.Tensor:
+        """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) on points' device."""
+        out = np.stack([d.keypoints for d in self.decode(heat, points, radius)])
+        return torch.from_numpy(out).to(device=points.device, dtype=points.dtype)
+
+    def to_meta(self) -> dict:
+        return {"model": self.model.to_meta(), "settings": self.settings.to_meta()}
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> "ShapeDecoder":
+        if not isinstance(meta, dict) or "model" not in meta or "settings" not in meta:
+            raise SemkpError("checkpoint meta: shape_decoder without its model and settings")
+        return cls(ShapeModel.from_meta(meta["model"]), DecoderSettings.from_meta(meta["settings"]))

@@ -1,0 +1,133 @@
+"""Fitting the shape decoder: the shape model on annotations, its knobs on validation scans.
+
+- `configurations_of(files)`: the annotated keypoints (N, m, 3) of preprocessed scans;
+- `read_annotation_folder(folder)`: of a folder of annotation CSVs (a user's real ones),
+  skipping unreadable files with one line each;
+- `choose_settings(model, scans)`: the decoder's `missing_heat` (the 1st percentile of the
+  validation keypoints' peak heat: a keypoint placed from the others is charged as a
+  barely seen one) and its `weight` (the largest of WEIGHTS whose validation RMSE is
+  within TOLERANCE of the best one, so the shape term is as strong as the validation
+  scans allow without costing them accuracy). Never a test set.
+- `fit_decoder(...)`: both, for a network and a data module (training's last step, and
+  `python -m semkp.shape` for an existing checkpoint).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+import torch
+
+from semkp import io
+from semkp.errors import SemkpError
+from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, search
+from semkp.shape.model import DEFAULT_FLOOR, ShapeModel
+
+#: Shape weights tried on the validation scans (0: each keypoint's best mode alone).
+WEIGHTS = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0)
+#: The largest weight within this share of the best validation RMSE is chosen.
+TOLERANCE = 0.01
+#: Quantile of the validation keypoints' peak heat that a placed keypoint is charged as.
+MISSING_QUANTILE = 0.01
+MISSING_HEAT_RANGE = (0.02, 0.5)
+
+
+def configurations_of(files: Sequence[Path]) -> np.ndarray:
+    """Annotated keypoints (N, m, 3) metres of preprocessed scans (npz)."""
+    if not files:
+        raise SemkpError("shape model: no annotated scans to fit it on")
+    return np.stack([io.read_npz(f).keypoints for f in files]).astype(np.float64)
+
+
+def read_annotation_folder(folder: str | Path, m: int, log: Callable[[str], None] = print) -> np.ndarray:
+    """Keypoints (N, m, 3) of every CSV in `folder` (or in `folder`/annotations): a bad
+    file gets one line naming it and is left out; SemkpError when none is readable."""
+    folder = Path(folder)
+    if (folder / io.ANNOTATIONS).is_dir():
+        folder = folder / io.ANNOTATIONS
+    if not folder.is_dir():
+        raise SemkpError("annotation folder not found", folder)
+    out = []
+    for f in sorted(folder.glob("*.csv")):
+        try:
+            out.append(io.read_annotations(f, m))
+        except SemkpError as e:
+            log(f"skipped: {e}")
+    if not out:
+        raise SemkpError("no readable annotation CSV", folder)
+    return np.stack(out).astype(np.float64)
+
+
+def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
+    """pred, true (N, m, 3) metres -> RMSE over all keypoints, centimetres."""
+    return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, -1))) * 100.0)
+
+
+def choose_settings(model: ShapeModel, scans: Iterable[tuple], base: DecoderSettings | None = None,
+                    weights: Sequence[float] = WEIGHTS, tolerance: float = TOLERANCE):
+    """scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres) of the
+    validation split -> (DecoderSettings, report dict with the RMSE of every weight)."""
+    base = (base or DecoderSettings()).check()
+    cands, truth = [], []
+    for heat, points, keypoints in scans:
+        cands.append(find_candidates(heat, points, base))
+        truth.append(np.asarray(keypoints, np.float64))
+    if not cands:
+        raise SemkpError("shape decoder: no validation scans to choose its weight on")
+    truth = np.stack(truth)
+    peaks = np.concatenate([c.peak for c in cands])
+    missing = float(np.clip(np.quantile(peaks, MISSING_QUANTILE), *MISSING_HEAT_RANGE))
+    table = {}
+    for w in weights:
+        s = replace(base, weight=float(w), missing_heat=missing)
+        pred = np.stack([search(c, model, s).keypoints for c in cands])
+        table[float(w)] = rmse_cm(pred, truth)
+    best = min(table.values())
+    chosen = max(w for w, r in table.items() if r <= best * (1.0 + tolerance))
+    settings = replace(base, weight=chosen, missing_heat=missing)
+    report = {"n_val_scans": len(cands), "val_rmse_cm_by_weight": {f"{w:g}": r for w, r in table.items()},
+              "weight": chosen, "missing_heat": missing, "tolerance": tolerance}
+    return settings, report
+
+
+@torch.inference_mode()
+def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -> list[tuple]:
+    """Run `net` (eval mode) over a loader of semkp.data batches -> per scan (heat (n, m),
+    points (n, 3), keypoints (m, 3) numpy), on the CPU."""
+    was_training = net.training
+    net.eval()
+    out = []
+    try:
+        for batch in loader:
+            pts = batch["points"].to(device)
+            nbrs = batch.get("nbrs") or None
+            if nbrs is not None:
+                nbrs = _to(nbrs, device)
+            h = net(pts, nbrs).float().cpu()
+            for b in range(h.shape[0]):
+                out.append((h[b], batch["points"][b].float().cpu(), batch["keypoints"][b].double().numpy()))
+    finally:
+        net.train(was_training)
+    return out
+
+
+def _to(x, device):
+    if isinstance(x, torch.Tensor):
+        return x.to(device)
+    if isinstance(x, dict):
+        return {k: _to(v, device) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_to(v, device) for v in x)
+    return x
+
+
+def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
+                device="cpu", floor: float = DEFAULT_FLOOR, base: DecoderSettings | None = None):
+    """The shape model of the training split's annotations and the decoder settings
+    chosen on the validation loader's scans -> (ShapeDecoder, report dict)."""
+    model = ShapeModel.fit(configurations_of(train_files), flip_permutation, floor=floor)
+    settings, report = choose_settings(model, heats_of(net, val_loader, device), base)
+    report.update(n_fit=model.n_fit, floor=model.floor)
+    return ShapeDecoder(model, settings), report
