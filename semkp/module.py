@@ -4,6 +4,8 @@ loss = mean over points and keypoints of (heat_pred - heat_target)^2  (paper, eq
 """
 from __future__ import annotations
 
+import logging
+
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -53,6 +55,9 @@ def _tuples(x):
 
 class NonFiniteLossError(SemkpError, FloatingPointError):
     """A NaN/inf training loss: the run stops (with a last_good.ckpt, see training_step)."""
+
+
+log = logging.getLogger("semkp.module")
 
 
 class KeypointModule(L.LightningModule):
@@ -211,9 +216,14 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.get("shape_decoder", True) or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
+        from semkp.errors import SemkpError
         from semkp.shape.fit import fit_decoder
-        decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
-                                      dm.schema.flip_permutation, self.device)
+        try:
+            decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
+                                          dm.schema.flip_permutation, self.device)
+        except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
+            log.warning("no keypoint shape decoder: %s", e)
+            return
         meta["shape_decoder"] = decoder.to_meta()
         meta["shape_decoder_fit"] = report
         self.test_kp_shape.decoder = decoder

@@ -32,8 +32,9 @@ GPA_ITERATIONS = 20
 #: Default isotropic floor of the residual's sd, in the mean's unit (~1.7 m for cattle,
 #: so 0.01 is ~1.7 cm): annotation noise that a narrow training herd does not show.
 DEFAULT_FLOOR = 0.01
-#: Fewest training configurations for a fit: the covariance has 3m - 5 free directions.
-MIN_CONFIGURATIONS = 8
+#: Fewest training configurations for a fit (with their mirror images, twice as many
+#: shapes; the floor keeps the covariance invertible however few there are).
+MIN_CONFIGURATIONS = 3
 
 
 # ----------------------------------------------------------------------------- alignment

@@ -44,7 +44,10 @@ class AnimalRanges:
 
 @dataclass(frozen=True)
 class PostureRanges:
-    """Posture draws, uniform in +-value (degrees or metres)."""
+    """Posture draws, uniform in +-value (degrees or metres), around the optional
+    centres (0 when absent: a posture beyond the herd's, for the transfer benchmark's
+    collections, semkp.transfer). A centre at 0 is left out of the digest, so configs
+    without centres keep their cache folders."""
     leg_swing: float
     leg_spread: float
     neck_pitch: float
@@ -52,6 +55,9 @@ class PostureRanges:
     yaw: float
     lateral_offset: float
     forward_offset: float
+    neck_pitch_center: float = 0.0   # degrees, + raises the head
+    yaw_center: float = 0.0          # degrees, + turns the head toward +x
+    lateral_center: float = 0.0      # metres, + towards +x
 
 
 @dataclass(frozen=True)
@@ -167,6 +173,9 @@ class GeneratorConfig:
         """Plain nested dict (JSON-able), the inverse of `parse_config`."""
         d = dataclasses.asdict(self)
         d["cohorts"] = {k: v for k, v in self.cohorts}
+        for f in fields(PostureRanges):  # optional centres at their neutral 0: left out
+            if f.default is not dataclasses.MISSING and d["posture"][f.name] == f.default:
+                del d["posture"][f.name]
         return _jsonable(d)
 
     def digest(self) -> str:
@@ -223,10 +232,12 @@ def _section(cls, m: Any, where: str):
     unknown = sorted(set(m) - set(names))
     if unknown:
         raise SemkpError(f"synthetic config: unknown key {where}.{unknown[0]}")
-    missing = [n for n in names if n not in m]
+    missing = [f.name for f in fields(cls) if f.name not in m
+               and f.default is dataclasses.MISSING]
     if missing:
         raise SemkpError(f"synthetic config: missing key {where}.{missing[0]}")
-    return cls(**{f.name: _value(m[f.name], f.type, f"{where}.{f.name}") for f in fields(cls)})
+    return cls(**{f.name: _value(m[f.name], f.type, f"{where}.{f.name}") for f in fields(cls)
+                  if f.name in m})
 
 
 def _cameras(m: Any) -> dict:
@@ -301,7 +312,8 @@ def _validate(g: GeneratorConfig) -> None:
     for p in ("size_correlation", "hump_probability", "tail_probability"):
         _check(0 <= getattr(a, p) <= 1, f"animal.{p} must be in [0, 1]")
     for f in fields(PostureRanges):
-        _check(getattr(g.posture, f.name) >= 0, f"posture.{f.name} must be >= 0")
+        if not f.name.endswith("_center"):
+            _check(getattr(g.posture, f.name) >= 0, f"posture.{f.name} must be >= 0")
     r, s, fl = g.rig, g.sensor, g.filter
     _check(r.race_width > 0.3, "rig.race_width must exceed 0.3 m")
     _check(r.side_x > r.race_width / 2, "rig.side_x must place the cameras outside the race")

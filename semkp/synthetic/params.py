@@ -87,8 +87,10 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
         hump_height=hump, has_tail=has_tail,
         leg_swing=tuple(float(v) for v in u(posture.leg_swing, 4)),
         leg_spread=tuple(float(v) for v in u(posture.leg_spread, 4)),
-        neck_pitch=float(u(posture.neck_pitch)), neck_yaw=float(u(posture.neck_yaw)),
-        yaw=float(u(posture.yaw)), lateral_offset=float(u(posture.lateral_offset)),
+        neck_pitch=posture.neck_pitch_center + float(u(posture.neck_pitch)),
+        neck_yaw=float(u(posture.neck_yaw)),
+        yaw=posture.yaw_center + float(u(posture.yaw)),
+        lateral_offset=posture.lateral_center + float(u(posture.lateral_offset)),
         forward_offset=float(u(posture.forward_offset)), **size)
 
 

@@ -1,0 +1,142 @@
+"""The transfer benchmark's test collections: each moves one factor beyond the range of
+the training collection, about as far as real herds and rigs differ.
+
+A factor is an edit of the generator config (a plain dict, semkp.synthetic's
+`GeneratorConfig.to_dict()`) of the base preset; its collection is that config's `test`
+cohort with `n` animals. The animals are the same draws as the base's test cohort (the
+generator seeds each by cohort and index), so a factor's effect is measured on the same
+animals, paired. `in_distribution` is the base itself: the denominator of every ratio.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Callable
+
+from semkp.errors import SemkpError
+
+#: The collection every ratio is taken against.
+REFERENCE = "in_distribution"
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str
+    group: str          # herd | posture | rig | randomized
+    what: str           # one line for the report
+    edit: Callable[[dict], None]
+    preset: str | None = None  # another generator preset as the base (randomized)
+
+
+def _scale(section: str, keys: tuple, k: float) -> Callable[[dict], None]:
+    """[mean, low, high] draws of `keys` times k: the whole range moves, so most animals
+    lie beyond the training herd's range."""
+    def edit(g: dict) -> None:
+        for key in keys:
+            g[section][key] = [v * k for v in g[section][key]]
+    return edit
+
+
+def _set(**values) -> Callable[[dict], None]:
+    """Dotted keys (section__key) set to values."""
+    def edit(g: dict) -> None:
+        for dotted, v in values.items():
+            section, key = dotted.split("__")
+            g[section][key] = v
+    return edit
+
+
+def _both(*edits) -> Callable[[dict], None]:
+    def edit(g: dict) -> None:
+        for e in edits:
+            e(g)
+    return edit
+
+
+def _crop(delta: float) -> Callable[[dict], None]:
+    """The background crop's ends moved outwards by delta metres (more head and rump
+    kept when > 0, less when < 0)."""
+    def edit(g: dict) -> None:
+        lo, hi = g["rig"]["box_y"]
+        g["rig"]["box_y"] = [lo - delta, hi + delta]
+    return edit
+
+
+def _lower_rows(dz: float) -> Callable[[dict], None]:
+    def edit(g: dict) -> None:
+        g["rig"]["lower_z"] = g["rig"]["lower_z"] + dz
+    return edit
+
+
+def _times(section: str, key: str, k: float) -> Callable[[dict], None]:
+    def edit(g: dict) -> None:
+        g[section][key] = g[section][key] * k
+    return edit
+
+
+WIDTH_DEPTH = ("rib_width", "hip_width", "shoulder_width", "chest_depth")
+
+FACTORS: tuple[Factor, ...] = (
+    Factor(REFERENCE, "reference", "the training generator's own test collection", lambda g: None),
+    # herd
+    Factor("hip_height_up", "herd", "hip height +10 % (the whole range)", _scale("animal", ("hip_height",), 1.10)),
+    Factor("hip_height_down", "herd", "hip height -10 %", _scale("animal", ("hip_height",), 0.90)),
+    Factor("width_depth_up", "herd", "trunk width, hip/shoulder width and chest depth +10 %",
+           _scale("animal", WIDTH_DEPTH, 1.10)),
+    Factor("width_depth_down", "herd", "trunk width, hip/shoulder width and chest depth -10 %",
+           _scale("animal", WIDTH_DEPTH, 0.90)),
+    Factor("length_up", "herd", "body length +10 %", _scale("animal", ("body_length",), 1.10)),
+    Factor("length_down", "herd", "body length -10 %", _scale("animal", ("body_length",), 0.90)),
+    Factor("shape_family", "herd", "another build: rump +15 % wider, trunk +10 % wider, brisket "
+           "+10 % deeper, belly 8-12 cm below the chest floor",
+           _both(_scale("animal", ("hip_width",), 1.15), _scale("animal", ("rib_width", "chest_depth"), 1.10),
+                 _set(animal__belly_sag=[0.10, 0.08, 0.12]))),
+    # posture
+    Factor("head_raised", "posture", "neck pitched up 30-40 deg, the training range ends at 30 (head ~15-25 cm above the neck base)",
+           _set(posture__neck_pitch=5.0, posture__neck_pitch_center=35.0)),
+    Factor("head_lowered", "posture", "neck pitched down 30-40 deg",
+           _set(posture__neck_pitch=5.0, posture__neck_pitch_center=-35.0)),
+    Factor("yaw_10", "posture", "whole body yawed 8-12 deg (the race permitting)",
+           _set(posture__yaw=2.0, posture__yaw_center=10.0)),
+    Factor("off_centre", "posture", "standing 8-12 cm off the race centre (the race permitting)",
+           _set(posture__lateral_offset=0.02, posture__lateral_center=0.10)),
+    # what the rig sees
+    Factor("crop_more", "rig", "the background crop keeps 15 cm more of the head and the rump", _crop(0.15)),
+    Factor("crop_less", "rig", "the background crop keeps 15 cm less of the head and the rump", _crop(-0.15)),
+    Factor("lower_rows_up", "rig", "lower camera rows 5 cm higher (no leg below the leg tops)", _lower_rows(0.05)),
+    Factor("lower_rows_down", "rig", "lower camera rows 5 cm lower (~20 cm of leg below the leg tops)",
+           _lower_rows(-0.05)),
+    Factor("far_side", "rig", "side cameras keep depth 20 cm past the race centre: far-side "
+           "glimpses under the brisket", _set(rig__depth_clamp_margin=0.20)),
+    Factor("noise_x2", "rig", "depth noise x2 (subpixel 0.16)", _times("sensor", "subpixel", 2.0)),
+    Factor("recalibrated", "rig", "a new calibration with twice the residual (registration p95 ~15 mm)",
+           _both(_times("collection", "residual_rotation", 2.0),
+                 _times("collection", "residual_translation", 2.0))),
+    Factor("kicked_camera", "rig", "cameras kicked after calibration (1 deg / 1 cm sd, ~2 of 17 per "
+           "collection of 4 scans)", _set(collection__kick_probability=0.12, collection__kick_onset=0,
+                                         collection__scans_per_collection=4)),
+    Factor("randomized", "randomized", "the randomised preset's test collection (many rig builds, "
+           "sensors and herds)", lambda g: None, preset="randomized"),
+)
+
+BY_NAME = {f.name: f for f in FACTORS}
+
+
+def pick(names) -> list[Factor]:
+    """Factors by name (all when `names` is empty or 'all'); the reference is always first."""
+    if not names or names in ("all", ["all"]):
+        return list(FACTORS)
+    names = [n.strip() for n in (names.split(",") if isinstance(names, str) else names) if n.strip()]
+    unknown = [n for n in names if n not in BY_NAME]
+    if unknown:
+        raise SemkpError(f"transfer: unknown factor {unknown[0]}; expected one of {', '.join(BY_NAME)}")
+    out = [BY_NAME[REFERENCE]] + [BY_NAME[n] for n in names if n != REFERENCE]
+    return out
+
+
+def collection_config(factor: Factor, base: dict, presets: Callable[[str], dict], n: int) -> dict:
+    """The generator config (plain dict) of a factor's collection of n test animals."""
+    g = copy.deepcopy(presets(factor.preset) if factor.preset else base)
+    factor.edit(g)
+    g["cohorts"] = {"test": int(n)}
+    return g

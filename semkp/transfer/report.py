@@ -1,0 +1,117 @@
+"""The transfer benchmark's report: transfer.json, transfer.md and transfer.png.
+
+Per checkpoint and extraction: each collection's RMSE, its ratio to the in-distribution
+collection (the transfer contract: a ratio above 1.3 is a factor the model does not
+hold on), the share of keypoints more than 10 cm off, and per-keypoint RMSE.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from semkp import io
+
+#: A factor whose ratio exceeds this is one the model does not hold on.
+HOLD_RATIO = 1.3
+
+
+def _f(v, d=2) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
+
+
+def markdown(res: dict) -> str:
+    factors = res["factors"]
+    out = ["# Transfer benchmark", "",
+           f"{len(factors)} test collections of {res['scans_per_collection']} scans each, every one "
+           f"moving one factor beyond the `{res['preset']}` generator's training range (semkp/transfer/"
+           "collections.py); the same animals in every collection but `randomized`. Ratio: RMSE over "
+           f"the in-distribution collection's; **bold** above {HOLD_RATIO}. `> 10 cm`: share of "
+           "keypoints more than 10 cm off.", ""]
+    out += ["| factor | group | what |", "|---|---|---|"]
+    out += [f"| {f['name']} | {f['group']} | {f['what']} |" for f in factors]
+    for ck in res["checkpoints"]:
+        label = ck["label"]
+        per = res["scores"][label]
+        methods = list(next(iter(per.values())).keys())
+        out += ["", f"## {label}", "", f"`{ck['checkpoint']}` ({ck['backbone']}); shape model: "
+                + ("yes" if ck["has_shape_model"] else "no") + _fit_line(ck.get("shape_decoder_fit")), ""]
+        head = ["factor"] + [f"{m} {c}" for m in methods for c in ("RMSE cm", "ratio", "> 10 cm")]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for f in factors:
+            cells = [f["name"]]
+            for m in methods:
+                s = per[f["name"]][m]
+                r = _f(s["ratio"])
+                cells += [_f(s["rmse_cm"]), f"**{r}**" if s["ratio"] > HOLD_RATIO else r,
+                          f"{100 * s['far_share']:.1f} %"]
+            out.append("| " + " | ".join(cells) + " |")
+        worst = max((per[f["name"]][methods[-1]]["ratio"], f["name"]) for f in factors)
+        out += ["", f"Largest ratio by `{methods[-1]}`: {worst[0]:.2f} ({worst[1]})."]
+        best_m = methods[-1]
+        names = list(per[factors[0]["name"]][best_m]["per_keypoint_cm"])
+        out += ["", f"Per-keypoint RMSE (cm) by `{best_m}`:", "",
+                "| factor | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+        for f in factors:
+            pk = per[f["name"]][best_m]["per_keypoint_cm"]
+            out.append(f"| {f['name']} | " + " | ".join(_f(pk[n], 1) for n in names) + " |")
+        flags = res.get("union_flags", {}).get(label)
+        if flags:
+            line = (f"Scans with RMSE > {flags['limit_cm']:g} cm (by `{flags['method']}`) over the "
+                    f"out-of-distribution collections: {flags['n_bad']} of {flags['n_scans']}; AUROC "
+                    f"as their flag: lowest peak heat {_f(flags['auroc_peak_heat'], 3)}")
+            if "auroc_plausibility" in flags:
+                line += f", shape-model plausibility {_f(flags['auroc_plausibility'], 3)}"
+            out += ["", line + "."]
+    out.append("")
+    return "\n".join(out)
+
+
+def _fit_line(fit) -> str:
+    if not fit:
+        return ""
+    return (f" (weight {fit.get('weight')}, missing heat {_f(fit.get('missing_heat'), 3)}, "
+            f"chosen on {fit.get('n_val_scans')} validation scans)")
+
+
+def figure(res: dict):
+    """Ratio to the in-distribution collection per factor (bars), per checkpoint and
+    extraction; the 1.3 line."""
+    from semkp.viz import plt
+    factors = [f["name"] for f in res["factors"]]
+    series = []
+    for ck in res["checkpoints"]:
+        per = res["scores"][ck["label"]]
+        for m in per[factors[0]]:
+            series.append((f"{ck['label']} / {m}", [per[f][m]["ratio"] for f in factors]))
+    fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(factors) + 3), 4.8))
+    width = 0.8 / max(1, len(series))
+    x = np.arange(len(factors))
+    for i, (name, vals) in enumerate(series):
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, vals, width, label=name)
+    ax.axhline(HOLD_RATIO, color="k", ls="--", lw=1)
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.set_xticks(x)
+    ax.set_xticklabels(factors, rotation=55, ha="right", fontsize=8)
+    ax.set_ylabel("RMSE / in-distribution RMSE")
+    ax.set_title(f"Transfer: {res['scans_per_collection']} scans per collection "
+                 f"(dashed: {HOLD_RATIO})")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def write_report(res: dict, out: Path) -> None:
+    """transfer.json, transfer.md, transfer.png into `out`, each atomically."""
+    from semkp.viz import figure_png
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    png = figure_png(figure(res), dpi=100)
+    with io.atomic_path(out / "transfer.json") as t:
+        t.write_text(json.dumps(res, indent=2, default=float) + "\n")
+    with io.atomic_path(out / "transfer.md") as t:
+        t.write_text(markdown(res))
+    with io.atomic_path(out / "transfer.png") as t:
+        t.write_bytes(png)

@@ -1,0 +1,235 @@
+"""Running the transfer benchmark: generate each factor's collection (cached like the
+training data), score every checkpoint on it with every keypoint extraction it has.
+
+    python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
+        [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
+        [n_jobs=2] [cache_dir=...]
+
+Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
+(ratio to the in-distribution collection, per factor) and OUT/raw/LABEL.npz (per scan and
+keypoint errors, confidences and plausibilities, to re-analyse without rerunning). Each
+checkpoint's scores are kept in OUT/raw, so a rerun with one more checkpoint scores
+only that one.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from semkp import io
+from semkp.errors import SemkpError
+from semkp.transfer.collections import REFERENCE, Factor, collection_config, pick
+
+#: A keypoint this far off (cm) counts as lost (the report's "> 10 cm" share).
+FAR_CM = 10.0
+
+
+def ensure_collections(factors: Sequence[Factor], preset: str, n: int, cache_dir=None,
+                       n_jobs: int = 1, log: Callable = print) -> dict[str, Path]:
+    """{factor name: folder of its test collection's preprocessed scans}, generated on
+    first use into the synthetic cache."""
+    from semkp.synthetic import ensure_synthetic
+    from semkp.synthetic.config import load_preset
+    presets: dict[str, dict] = {}
+
+    def preset_dict(name: str) -> dict:
+        if name not in presets:
+            presets[name] = load_preset(name).to_dict()
+        return presets[name]
+
+    out = {}
+    for f in factors:
+        g = collection_config(f, preset_dict(preset), preset_dict, n)
+        root = ensure_synthetic(g, cache_dir, n_jobs=n_jobs, progress=False, log=log)
+        out[f.name] = root / "test" / io.PREPROCESSED
+    return out
+
+
+def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.03) -> dict:
+    """Every scan of `folder` through the model as semkp.evaluate scores it ->
+    {errors: {method: (S, m) cm}, confidence (S, m), plausibility (S,) or None, placed
+    (S, m) or None, scans [names]}."""
+    from semkp.data import ScanDataset, find_scans
+    from semkp.evaluate import methods_of, scan_metrics
+    from semkp.inference import input_rows
+    files = find_scans(folder)
+    ds = ScanDataset(files, target=predictor.meta.get("target") or {}, schema=predictor.schema)
+    methods = methods_of(predictor.decoder)
+    rows = []
+    for i in range(len(ds)):
+        item = ds[i]
+        sel = input_rows(item["points"].shape[0], item["name"], predictor.n_points,
+                         predictor.min_points, seed, files[i])
+        pts = torch.from_numpy(item["points"][sel]).to(predictor.device)
+        with torch.inference_mode():
+            heat = predictor.net(pts[None], None)[0]
+        r = scan_metrics(heat, pts, torch.from_numpy(item["target"][sel]).to(predictor.device),
+                         torch.from_numpy(item["keypoints"]).to(predictor.device), radius,
+                         predictor.decoder)
+        r["name"] = item["name"]
+        rows.append(r)
+    if not rows:
+        raise SemkpError("no scans in the collection", folder)
+    has = predictor.decoder is not None
+    return {"errors": {m: np.stack([r["errors"][m] for r in rows]) for m in methods},
+            "confidence": np.stack([r["confidence"] for r in rows]),
+            "plausibility": np.array([r["plausibility"] for r in rows]) if has else None,
+            "placed": np.stack([r["placed"] for r in rows]) if has else None,
+            "scans": [r["name"] for r in rows]}
+
+
+def summarize(scores: dict, names: Sequence[str]) -> dict:
+    """One collection's numbers per method: rmse_cm, per_keypoint_cm {name: cm},
+    far_share (keypoints > FAR_CM off), and scan_flags (semkp.evaluate.scan_flags)."""
+    from semkp.evaluate import scan_flags
+    out = {}
+    for method, e in scores["errors"].items():
+        out[method] = {
+            "rmse_cm": float(np.sqrt(np.mean(e ** 2))),
+            "per_keypoint_cm": {n: float(np.sqrt(np.mean(e[:, j] ** 2))) for j, n in enumerate(names)},
+            "far_share": float((e > FAR_CM).mean()),
+            "scan_flags": scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), scores["confidence"],
+                                     scores["plausibility"]),
+        }
+    return out
+
+
+def _save_raw(path: Path, per_factor: dict) -> None:
+    arrays = {}
+    for fname, s in per_factor.items():
+        for m, e in s["errors"].items():
+            arrays[f"{fname}__errors__{m}"] = e
+        arrays[f"{fname}__confidence"] = s["confidence"]
+        if s["plausibility"] is not None:
+            arrays[f"{fname}__plausibility"] = s["plausibility"]
+            arrays[f"{fname}__placed"] = s["placed"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with io.atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+
+def _load_raw(path: Path, factors: Sequence[Factor]) -> dict | None:
+    if not path.is_file():
+        return None
+    z = np.load(path)
+    out = {}
+    for f in factors:
+        errs = {k.split("__")[2]: z[k] for k in z.files if k.startswith(f"{f.name}__errors__")}
+        if not errs:
+            return None
+        pl = f"{f.name}__plausibility"
+        out[f.name] = {"errors": errs, "confidence": z[f"{f.name}__confidence"],
+                       "plausibility": z[pl] if pl in z.files else None,
+                       "placed": z[f"{f.name}__placed"] if pl in z.files else None}
+    return out
+
+
+def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all",
+        n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
+        cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
+        log: Callable = print) -> dict:
+    """Score every checkpoint on every factor's collection; write the outputs of the
+    module docstring and return transfer.json's dict."""
+    from semkp.inference import load_model
+    from semkp.transfer.report import write_report
+    if not ckpts:
+        raise SemkpError("transfer needs at least one ckpt=PATH")
+    labels = list(labels or [])
+    if labels and len(labels) != len(ckpts):
+        raise SemkpError(f"transfer: {len(labels)} label(s) for {len(ckpts)} checkpoint(s)")
+    labels = labels or [Path(str(c)).stem if str(c) != "pretrained" else "pretrained" for c in ckpts]
+    if len(set(labels)) != len(labels):
+        raise SemkpError(f"transfer: labels must differ, got {labels}")
+    if int(n) < 1:
+        raise SemkpError(f"transfer: scans={n}, expected >= 1")
+    chosen = pick(factors)
+    out = Path(out)
+    log(f"transfer: {len(chosen)} collections of {n} scans ({preset} preset as the base)")
+    folders = ensure_collections(chosen, preset, int(n), cache_dir, n_jobs, log)
+    results = {"preset": preset, "scans_per_collection": int(n),
+               "factors": [{"name": f.name, "group": f.group, "what": f.what} for f in chosen],
+               "checkpoints": [], "scores": {}}
+    raw_all = {}
+    for ckpt, label in zip(ckpts, labels):
+        predictor = load_model(ckpt, device)
+        raw_path = out / "raw" / f"{label}.npz"
+        raw = _load_raw(raw_path, chosen)
+        if raw is None:
+            raw = {}
+            for f in chosen:
+                log(f"transfer: {label} on {f.name}")
+                raw[f.name] = score_collection(predictor, folders[f.name], seed)
+            _save_raw(raw_path, raw)
+        names = list(predictor.schema.names)
+        per = {f.name: summarize(raw[f.name], names) for f in chosen}
+        ref = per[REFERENCE]
+        for fname, d in per.items():
+            for method, s in d.items():
+                s["ratio"] = s["rmse_cm"] / ref[method]["rmse_cm"]
+        results["checkpoints"].append({"label": label, "checkpoint": str(predictor.path),
+                                       "backbone": predictor.meta["backbone"].get("_target_"),
+                                       "has_shape_model": predictor.decoder is not None,
+                                       "shape_decoder_fit": predictor.meta.get("shape_decoder_fit")})
+        results["scores"][label] = per
+        raw_all[label] = raw
+    results["union_flags"] = union_flags(raw_all, chosen)
+    write_report(results, out)
+    return results
+
+
+def union_flags(raw_all: dict, factors: Sequence[Factor]) -> dict:
+    """Per checkpoint, the scan flags (semkp.evaluate.scan_flags) pooled over every
+    out-of-distribution collection (all but the reference), with the scans' RMSE by
+    the default extraction (shape where there is one, else refined)."""
+    from semkp.evaluate import scan_flags
+    out = {}
+    for label, raw in raw_all.items():
+        ood = [raw[f.name] for f in factors if f.name != REFERENCE]
+        if not ood:
+            continue
+        method = "shape" if "shape" in ood[0]["errors"] else "refined"
+        e = np.concatenate([s["errors"][method] for s in ood])
+        conf = np.concatenate([s["confidence"] for s in ood])
+        pl = (np.concatenate([s["plausibility"] for s in ood])
+              if ood[0]["plausibility"] is not None else None)
+        out[label] = {"method": method, **scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), conf, pl)}
+    return out
+
+
+def parse_args(argv: Sequence[str]) -> dict:
+    """key=value arguments; ckpt= and label= may repeat."""
+    known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device"}
+    opts: dict = {"ckpt": [], "label": []}
+    for a in argv:
+        if "=" not in a:
+            raise SemkpError(f"transfer: argument '{a}' is not key=value")
+        k, v = a.split("=", 1)
+        if k not in known:
+            raise SemkpError(f"transfer: unknown argument {k}; expected one of {', '.join(sorted(known))}")
+        if k in ("ckpt", "label"):
+            opts[k].append(v)
+        else:
+            opts[k] = v
+    return opts
+
+
+def main(argv: Sequence[str]) -> int:
+    err = lambda s: print(s, file=sys.stderr)
+    try:
+        o = parse_args(argv)
+        res = run(o["ckpt"], o["label"], o.get("factors", "all"), int(o.get("scans", 24)),
+                  o.get("preset", "default"), o.get("out", "experiments/transfer"),
+                  o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
+                  o.get("device", "cpu"), log=err)
+    except SemkpError as e:
+        err(f"error: {e}")
+        return 1
+    print(f"transfer: {len(res['checkpoints'])} checkpoint(s) x {len(res['factors'])} collections; "
+          f"report in {o.get('out', 'experiments/transfer')}/transfer.md")
+    return 0
