@@ -1,0 +1,25 @@
+# python -m semkp.shape ckpt=PATH|pretrained [annotations=DIR] [data=...] [bundle=true]
+# Fit a checkpoint's keypoint shape decoder (semkp.shape) as training does at its end:
+# the shape model on the training split's annotations (or on annotations=DIR, a folder
+# of annotation CSVs: a user's real ones), its weight chosen on data's validation split
+# with the checkpoint's own network; then written into the checkpoint's meta.
+defaults:
+  - keypoints: cattle
+  - target: reference
+  - data: synthetic
+  - split: full
+  - aug: none
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pretrained`
+annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
+floor: 0.01         # the shape model's isotropic floor, in the mean shape's unit (~1.6 m)
+bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
+device: cpu
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

@@ -1,0 +1,76 @@
+"""Putting a shape decoder into an existing checkpoint (`python -m semkp.shape`).
+
+A Lightning checkpoint of semkp.train gets meta `shape_decoder` (and `shape_decoder_fit`,
+how it was chosen) rewritten in place, atomically. The bundled model is rewritten only
+with bundle=true: its weights are unchanged, its meta gains the decoder, and
+provenance.json records the new file's sha256 and size and how the decoder was fitted.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Callable
+
+import torch
+
+from semkp import io
+from semkp.errors import SemkpError
+
+
+def fit_checkpoint(cfg, log: Callable = print) -> str:
+    """Fit and store as conf/shape.yaml says; returns the line the CLI prints."""
+    from semkp import pretrained
+    from semkp.data import datamodule_for_checkpoint
+    from semkp.inference import load_model, update_checkpoint_meta
+    from semkp.shape.decode import ShapeDecoder
+    from semkp.shape.fit import choose_settings, configurations_of, heats_of, read_annotation_folder
+    from semkp.shape.model import ShapeModel
+
+    predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"))
+    bundled = pretrained.is_bundled(predictor.path)
+    if bundled and not cfg.get("bundle"):
+        raise SemkpError("ckpt=pretrained: the bundled file is rewritten only with bundle=true "
+                         "(it is the model installed with semkp)", predictor.path)
+    dm = datamodule_for_checkpoint(cfg.data, predictor.meta)
+    perm = predictor.schema.flip_permutation
+    if cfg.get("annotations") not in (None, ""):
+        configs = read_annotation_folder(cfg.annotations, predictor.schema.m, log)
+        source = str(cfg.annotations)
+    else:
+        configs = configurations_of(dm.files["train"])
+        source = "training split"
+    if not dm.files.get("val"):
+        raise SemkpError("the data has no validation split to choose the decoder's weight on")
+    model = ShapeModel.fit(configs, perm, floor=float(cfg.get("floor", 0.01)))
+    settings, report = choose_settings(model, heats_of(predictor.net, dm.eval_loader("val"),
+                                                       predictor.device))
+    report.update(n_fit=model.n_fit, floor=model.floor, fitted_on=source)
+    decoder = ShapeDecoder(model, settings)
+    updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
+    if bundled:
+        rewrite_bundle(predictor.path, updates)
+    else:
+        update_checkpoint_meta(predictor.path, updates)
+    return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
+            f"{settings.weight:g}, missing heat {settings.missing_heat:.3f}; validation RMSE "
+            f"by weight {report['val_rmse_cm_by_weight']}; written to {predictor.path}")
+
+
+def rewrite_bundle(path: Path, updates: dict) -> None:
+    """The bundled weights file with `updates` in its meta (weights untouched) and
+    provenance.json's sha256 / bytes / shape_decoder entries to match, both atomically."""
+    from semkp import pretrained
+    raw = torch.load(path, map_location="cpu", weights_only=True)
+    if raw.get("format") != pretrained.FORMAT:
+        raise SemkpError("not a bundled-weights file", path)
+    raw["meta"].update(updates)
+    with io.atomic_path(path) as tmp:
+        torch.save(raw, tmp)
+    data = Path(path).read_bytes()
+    prov_path = Path(pretrained.PROVENANCE)
+    prov = json.loads(prov_path.read_text()) if prov_path.is_file() else {}
+    prov.update(sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
+                shape_decoder=updates.get("shape_decoder_fit"))
+    with io.atomic_path(prov_path) as tmp:
+        tmp.write_text(json.dumps(prov, indent=1) + "\n")

@@ -1,0 +1,268 @@
+"""semkp.shape: the keypoint shape model's invariances, the decoder's exact search, the
+placement of an unsupported keypoint, the weight chosen on validation, and the checkpoint
+round trip."""
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from semkp.errors import SemkpError
+from semkp.keypoints import extract_keypoints, resolve_method
+from semkp.metrics import KeypointError
+from semkp.scan import CATTLE
+from semkp.shape import DecoderSettings, ShapeDecoder, ShapeModel, decode_scan
+from semkp.shape.decode import Candidates, search
+from semkp.shape.fit import choose_settings, read_annotation_folder
+from semkp.shape.model import mirror, similarity_align
+
+PERM = CATTLE.flip_permutation
+# a cow-like configuration in the rig frame (m): right/left leg tops, hip, neck
+COW = np.array([[0.61, 0.55, -0.70], [0.62, -0.33, -0.72], [0.85, 0.70, 0.00],
+                [0.85, -0.60, 0.02], [1.08, -0.33, -0.72], [1.09, 0.55, -0.70]])
+
+
+def herd(n=200, seed=0, sd=0.02):
+    rng = np.random.default_rng(seed)
+    K = COW + rng.normal(0, sd, (n, 6, 3))
+    s = rng.uniform(0.9, 1.1, n)[:, None, None]
+    c = K.mean(1, keepdims=True)
+    return (K - c) * s + c
+
+
+def yaw(X, deg):
+    a = np.radians(deg)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    return X @ R.T
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ShapeModel.fit(herd(), PERM)
+
+
+# ----------------------------------------------------------------------------- the model
+def test_score_ignores_position_heading_size_and_side(model):
+    d = model.d2(COW)
+    assert d < 1.0  # the herd's mean shape
+    moved = yaw(COW, 40.0) * 1.3 + np.array([2.0, -1.0, 0.5])
+    assert model.d2(moved) == pytest.approx(d, rel=1e-9, abs=1e-9)
+    # the mirror image with left and right relabelled is the same animal
+    assert model.d2(mirror(COW, PERM)) == pytest.approx(d, abs=1e-9)
+    # mirrored WITHOUT relabelling: the left legs on the right, not an animal
+    flipped = COW * np.array([-1.0, 1.0, 1.0])
+    assert model.d2(flipped) > 100 * max(d, 0.1)
+    # pitch is not free: the animal upside down is not one
+    assert model.d2(COW * np.array([1.0, 1.0, -1.0])) > 100 * max(d, 0.1)
+
+
+def test_alignment_is_exact_for_a_similar_copy():
+    X = yaw(COW, 25.0) * 0.8 + 3.0
+    mean = (COW - COW.mean(0)) / np.linalg.norm(COW - COW.mean(0))
+    _, r, _ = similarity_align(X, mean)
+    np.testing.assert_allclose(r, 0.0, atol=1e-12)
+
+
+def test_a_keypoint_off_its_place_costs_more_the_farther(model):
+    d = []
+    for off in (0.0, 0.05, 0.10, 0.20):
+        X = COW.copy()
+        X[1, 1] -= off  # the right front leg top moved forwards
+        d.append(model.d2(X))
+    assert d == sorted(d) and d[-1] > 50 * d[0]
+
+
+def test_a_missing_keypoint_is_placed_where_the_others_say():
+    exact = ShapeModel.fit(np.stack([yaw(COW, a) * s for a, s in ((0, 1), (10, 1.1), (-5, 0.9),
+                                                                  (20, 1.0))]), PERM)
+    X = yaw(COW, 33.0) * 1.2 + np.array([0.3, 0.2, -0.1])
+    for j in range(6):
+        Y = X.copy()
+        Y[j] = [9.0, 9.0, 9.0]  # whatever is there is ignored
+        np.testing.assert_allclose(exact.place_missing(Y, j), X[j], atol=2e-3)
+
+
+def test_meta_round_trip_and_bad_input(model):
+    back = ShapeModel.from_meta(json.loads(json.dumps(model.to_meta())))
+    X = herd(5, seed=3)
+    np.testing.assert_allclose(back.d2(X), model.d2(X))
+    with pytest.raises(SemkpError, match="kind 'other'"):
+        ShapeModel.from_meta({"kind": "other"})
+    with pytest.raises(SemkpError, match="at least 3 needed"):
+        ShapeModel.fit(herd(2), PERM)
+    with pytest.raises(SemkpError, match="NaN"):
+        ShapeModel.fit(np.full((5, 6, 3), np.nan), PERM)
+    with pytest.raises(SemkpError, match=r"expected \(N, m, 3\)"):
+        ShapeModel.fit(np.zeros((5, 6)), PERM)
+
+
+# ----------------------------------------------------------------------------- decoding
+def cloud_with_heat(decoy_heat=0.95, seed=0, n=4000):
+    """A random cloud holding the 6 keypoints, Gaussian heat around each, and a hotter
+    decoy 30 cm ahead of the right front leg top in that keypoint's channel."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform([0.4, -0.8, -0.8], [1.3, 1.0, 0.1], (n, 3))
+    pts[:6] = COW
+    decoy = COW[1] + [0.0, -0.30, 0.0]
+    pts[6] = decoy
+    heat = np.stack([0.8 * np.exp(-(np.linalg.norm(pts - COW[j], axis=1) / 0.1) ** 2)
+                     for j in range(6)], 1)
+    heat[:, 1] = np.maximum(heat[:, 1], decoy_heat * np.exp(-(np.linalg.norm(pts - decoy, axis=1) / 0.1) ** 2))
+    return torch.tensor(heat, dtype=torch.float32), torch.tensor(pts, dtype=torch.float32), decoy
+
+
+def test_the_shape_term_rejects_a_hotter_look_alike(model):
+    heat, pts, decoy = cloud_with_heat()
+    alone = decode_scan(heat, pts, model, DecoderSettings(weight=0.0))
+    assert np.linalg.norm(alone.keypoints[1] - decoy) < 0.02  # each keypoint alone: the decoy
+    # the argmax and refined extractions take the decoy too
+    assert np.linalg.norm(extract_keypoints(heat[None], pts[None], "refined")[0, 1].numpy() - decoy) < 0.02
+    both = decode_scan(heat, pts, model, DecoderSettings(weight=1.0))
+    assert np.linalg.norm(both.keypoints - COW, axis=1).max() < 0.02
+    assert not both.placed.any() and both.d2 < alone.d2
+    assert (both.index[both.index >= 0] < len(pts)).all()
+
+
+def test_a_keypoint_without_heat_support_is_placed_from_the_others(model):
+    heat, pts, _ = cloud_with_heat(decoy_heat=0.0)
+    # the neck's cameras are gone: its channel is weak and peaks 50 cm away
+    far = COW[3] + [0.0, 0.5, -0.3]
+    heat[:, 3] = torch.tensor(0.15 * np.exp(-(np.linalg.norm(pts.numpy() - far, axis=1) / 0.1) ** 2),
+                              dtype=torch.float32)
+    d = decode_scan(heat, pts, model, DecoderSettings(weight=1.0, missing_heat=0.3))
+    assert d.placed.tolist() == [False, False, False, True, False, False] and d.index[3] == -1
+    assert np.linalg.norm(d.keypoints[3] - COW[3]) < 0.04
+
+
+def brute_force(c: Candidates, model, s):
+    """Every combination with at most one placed keypoint, scored one by one."""
+    miss = -np.log(s.missing_heat)
+    best = (np.inf, None)
+    opts = [list(range(len(u))) + [-1] for u in c.unary]
+    for combo in itertools.product(*opts):
+        if sum(o == -1 for o in combo) > 1:
+            continue
+        X = np.stack([c.positions[j][o] if o >= 0 else np.zeros(3) for j, o in enumerate(combo)])
+        u = sum(c.unary[j][o] if o >= 0 else miss for j, o in enumerate(combo))
+        if -1 in combo:
+            j = combo.index(-1)
+            X[j] = model.place_missing(X, j)
+        e = u + s.weight * 0.5 * model.d2(X)
+        if e < best[0]:
+            best = (e, X)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_branch_and_bound_finds_the_exact_minimum(model, seed):
+    rng = np.random.default_rng(seed)
+    k = [3, 2, 3, 2, 3, 2]
+    cands = Candidates(
+        positions=[COW[j] + rng.normal(0, 0.08, (k[j], 3)) for j in range(6)],
+        index=[np.arange(k[j]) for j in range(6)],
+        unary=[np.sort(rng.uniform(0.1, 2.5, k[j])) for j in range(6)],
+        peak=np.ones(6))
+    s = DecoderSettings(weight=float(rng.choice([0.1, 1.0, 3.0])), missing_heat=0.1)
+    e, X = brute_force(cands, model, s)
+    got = search(cands, model, s)
+    assert got.energy == pytest.approx(e, rel=1e-9)
+    np.testing.assert_allclose(got.keypoints, X, atol=1e-9)
+
+
+def test_choose_settings_takes_the_strongest_weight_that_costs_validation_nothing(model):
+    scans = [cloud_with_heat(seed=s)[:2] + (COW,) for s in range(3)]
+    settings, report = choose_settings(model, scans, weights=(0.0, 0.3, 1.0, 3.0))
+    rmse = report["val_rmse_cm_by_weight"]
+    assert rmse["0"] > rmse["1"]  # alone, every scan takes the decoy
+    best = min(rmse.values())
+    assert settings.weight == max(float(w) for w, r in rmse.items() if r <= best * 1.01)
+    assert 0.02 <= settings.missing_heat <= 0.5
+
+
+def test_decoder_meta_round_trip_and_method_resolution(model):
+    dec = ShapeDecoder(model, DecoderSettings(weight=0.3))
+    back = ShapeDecoder.from_meta(json.loads(json.dumps(dec.to_meta())))
+    heat, pts, _ = cloud_with_heat()
+    np.testing.assert_allclose(back.keypoints(heat[None], pts[None]).numpy(),
+                               dec.keypoints(heat[None], pts[None]).numpy())
+    assert resolve_method("auto", dec) == "shape" and resolve_method("auto", None) == "refined"
+    with pytest.raises(SemkpError, match="carries no keypoint shape model"):
+        resolve_method("shape", None)
+    with pytest.raises(SemkpError, match="expected one of argmax, refined, shape, auto"):
+        resolve_method("nearest", dec)
+    with pytest.raises(SemkpError, match="without its model and settings"):
+        ShapeDecoder.from_meta({"model": {}})
+    with pytest.raises(SemkpError, match="weight = -1"):
+        DecoderSettings(weight=-1).check()
+
+
+def test_keypoint_error_metric_decodes_with_the_shape_model(model):
+    heat, pts, _ = cloud_with_heat()
+    metric = KeypointError(6, method="shape")
+    metric.decoder = ShapeDecoder(model, DecoderSettings(weight=1.0))
+    metric.update(heat[None], pts[None], torch.tensor(COW[None], dtype=torch.float32))
+    assert float(metric.compute()["kp_rmse"]) < 2.0  # cm; refined takes the decoy: ~12 cm
+    ref = KeypointError(6, method="refined")
+    ref.update(heat[None], pts[None], torch.tensor(COW[None], dtype=torch.float32))
+    assert float(ref.compute()["kp_rmse"]) > 10.0
+
+
+def test_annotation_folder_skips_bad_files_with_a_line(tmp_path):
+    ann = tmp_path / "annotations"
+    ann.mkdir()
+    for i, X in enumerate(herd(4)):
+        np.savetxt(ann / f"a{i}.csv", X, delimiter=",")
+    (ann / "bad.csv").write_text("1,2\n")
+    lines = []
+    K = read_annotation_folder(tmp_path, 6, lines.append)
+    assert K.shape == (4, 6, 3)
+    assert len(lines) == 1 and "bad.csv" in lines[0] and "row 1 has 2 values" in lines[0]
+    with pytest.raises(SemkpError, match="annotation folder not found"):
+        read_annotation_folder(tmp_path / "nope", 6)
+
+
+# ----------------------------------------------------------------------------- checkpoints
+def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
+    from semkp.inference import load_model, read_checkpoint
+    from semkp.predict import predict_path
+    fit = read_checkpoint(tiny_ckpt["ckpt"])["hyper_parameters"]["meta"]["shape_decoder_fit"]
+    assert fit["n_val_scans"] >= 1 and set(fit["val_rmse_cm_by_weight"]) == {"0", "0.03", "0.1", "0.3", "1", "3"}
+    assert "test/shape/kp_rmse" in tiny_ckpt["metrics"]
+    p = load_model(tiny_ckpt["ckpt"])
+    assert p.decoder is not None and p.method_of("auto") == "shape"
+    s = predict_path(tiny_ckpt["ckpt"], tiny_ckpt["root"] / "test", tmp_path, progress=False,
+                     log=lambda s: None, png=False)
+    assert s.done == 4
+    info = json.loads(next(tmp_path.glob("*.json")).read_text())
+    assert info["method"] == "shape" and info["plausibility"] >= 0
+    assert all(isinstance(k["placed"], bool) for k in info["keypoints"])
+
+
+def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckpt):
+    import shutil
+    ck = tmp_path / "copy.ckpt"
+    shutil.copy(tiny_ckpt["ckpt"], ck)
+    base = [sys.executable, "-m", "semkp.shape", "synthetic@data.source.generator=tiny",
+            f"data.source.cache_dir={tiny_ckpt['cache']}", "data.num_workers=0"]
+    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "shape decoder: fitted on" in r.stdout
+    from semkp.inference import read_checkpoint
+    assert read_checkpoint(ck)["hyper_parameters"]["meta"]["shape_decoder_fit"]["floor"] == 0.02
+    r = subprocess.run(base + ["ckpt=pretrained"], capture_output=True, text=True)
+    assert r.returncode == 1 and "bundle=true" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run(base + [f"ckpt={tmp_path / 'none.ckpt'}"], capture_output=True, text=True)
+    assert r.returncode == 1 and "checkpoint not found" in r.stderr
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory):
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_predict import make_tiny_checkpoint
+    return make_tiny_checkpoint(tmp_path_factory)
