@@ -1,5 +1,10 @@
 # python -m semkp.annotate root=ROOT [ckpt=PATH|pretrained] [port=8765] [preprocess=true]
 # A local web app to annotate and review the keypoints of ROOT/clouds/*.ply (docs/annotate.md).
+# With a model the page's list is a review queue: least confident first (sort=doubt), or,
+# when the checkpoint carries a keypoint shape model, least plausible shape first
+# (sort=plausibility: the keypoints' d2 under it, highest first). The page opens the
+# first scan of the queue; its URL names the open scan (#scan=NAME), so a reload or a
+# copied link (http://127.0.0.1:8765/#scan=NAME) opens that scan again.
 defaults:
   - keypoints: cattle
   - target: reference      # the target preprocess=true writes (as conf/preprocess.yaml)
@@ -13,8 +18,10 @@ predictions: null        # without ckpt: semkp.predict's NAME.json; null: ROOT/p
 host: 127.0.0.1          # 0.0.0.0 opens it to the network (no login: only on a network you trust)
 port: 8765               # 0: any free port
 device: cpu              # the model's: cpu | cuda | cuda:N | auto
-method: auto          # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
-radius: 0.03             # m, neighbourhood of `refined`
+method: auto             # auto: shape when the checkpoint carries a keypoint shape model
+                         # (semkp.shape), else refined | refined | argmax (the paper) | shape;
+                         # any method gives each scan its shape d2 when the checkpoint has one
+radius: 0.03             # m, neighbourhood of `refined` (and of `shape`'s refinement)
 low_confidence: null     # flag peak heat below; null: the checkpoint's calibrated value, else 0.6
 seed: 0                  # subsampling of scans larger than the model's input; preprocess's seed
 verbose: false           # log every request to stderr

@@ -1,6 +1,7 @@
 """semkp.annotate's HTTP API without a browser: the list, clouds, predictions, saves,
 conflicts, path traversal and bad files, on copies of the tiny synthetic scans and the
-session's tiny checkpoint (test_predict.make_tiny_checkpoint)."""
+session's tiny checkpoint (test_predict.make_tiny_checkpoint; it carries the keypoint
+shape model semkp.train fits, and a copy without it stands for an older checkpoint)."""
 from __future__ import annotations
 
 import contextlib
@@ -138,6 +139,48 @@ def predictor(tiny):
     return load_model(tiny["ckpt"])
 
 
+@pytest.fixture(scope="session")
+def plain_ckpt(tiny, tmp_path_factory) -> Path:
+    """The tiny checkpoint without its keypoint shape model (as one trained before
+    semkp.shape): its predictions have no plausibility."""
+    import torch
+
+    from semkp.inference import read_checkpoint
+    ckpt = read_checkpoint(tiny["ckpt"])
+    meta = ckpt["hyper_parameters"]["meta"]
+    assert meta.get("shape_decoder"), "the tiny checkpoint should carry a shape model"
+    for key in ("shape_decoder", "shape_decoder_fit"):
+        meta.pop(key, None)
+    path = tmp_path_factory.mktemp("plain_ckpt") / "plain.ckpt"
+    torch.save(ckpt, path)
+    return path
+
+
+class FakePredictions:
+    """Predictions with chosen plausibilities (None: no shape model's d2) and placed
+    keypoints; `pending` names scans still being predicted."""
+
+    def __init__(self, plausibility: dict, placed: dict | None = None, pending=()):
+        self.plausibility, self.placed, self.pending = plausibility, placed or {}, set(pending)
+
+    def describe(self) -> dict:
+        return {"kind": "model", "path": None, "n_points": 2048, "method": "shape",
+                "shape_model": True}
+
+    def status(self, name: str, key) -> dict:
+        if name in self.pending:
+            return {"state": "pending", "confidence": None, "plausibility": None, "error": None}
+        return {"state": "done", "confidence": np.full(M, 0.9),
+                "plausibility": self.plausibility.get(name), "error": None}
+
+    def get(self, name: str, path: Path, key) -> dict:
+        placed = np.zeros(M, bool)
+        placed[list(self.placed.get(name, []))] = True
+        return {"keypoints": np.zeros((M, 3)), "confidence": np.full(M, 0.9),
+                "plausibility": self.plausibility.get(name), "placed": placed,
+                "method": "shape", "heat": None, "error": None, "source": "model"}
+
+
 def model_folder(root: Path, predictor, **kw) -> ScanFolder:
     return ScanFolder(root, CATTLE, ModelPredictions(predictor, root / io.CLOUDS, **PREDICT_OPTS), **kw)
 
@@ -171,19 +214,44 @@ def test_list_with_a_model_is_a_review_queue_least_confident_first(root, predict
         _, by_state = get_json(f"{base}/api/scans?sort=state")
         status, bad = get_json(f"{base}/api/scans?sort=size")
     for name in (*ANNOTATED, *UNANNOTATED, "cameras"):
-        p = predict_scan(predictor, root / io.CLOUDS / f"{name}.ply")
+        p = predict_scan(predictor, root / io.CLOUDS / f"{name}.ply", **PREDICT_OPTS)
         j = int(p.confidence.argmin())
         assert rows[name]["prediction"] == "done"
         assert rows[name]["min_confidence"] == round(float(p.confidence[j]), 6)
         assert rows[name]["doubtful_keypoint"] == CATTLE.names[j]
         assert rows[name]["low_confidence"] == bool(p.confidence[j] < 0.6)
+        # the shape model's d2 of the refined keypoints
+        assert rows[name]["plausibility"] == round(float(p.plausibility), 4)
     assert rows["test_0002"]["state"] == "predicted" and rows["test_0000"]["state"] == "annotated"
     assert rows["broken_ply"]["prediction"] is None  # nothing to predict on
     conf = [r["min_confidence"] for r in queue["scans"]]
     assert conf[:6] == sorted(conf[:6]) and all(c is not None for c in conf[:6])
     assert [r["name"] for r in queue["scans"][6:]] == ["broken_ply"]  # no prediction: last
     assert [r["state"] for r in by_state["scans"]][:1] == ["broken"]
-    assert status == 400 and bad["error"] == "sort=size: expected one of name, doubt, state"
+    assert rows["broken_ply"]["plausibility"] is None
+    assert status == 400 and bad["error"] == ("sort=size: expected one of name, doubt, "
+                                              "plausibility, state")
+
+
+def test_sort_plausibility_puts_the_least_plausible_shapes_first(root):
+    d2 = {"test_0000": 3.0, "test_0001": 50.0, "test_0003": 50.0, "cameras": 7.5}
+    folder = ScanFolder(root, CATTLE, FakePredictions(d2, {"test_0001": [2, 4]},
+                                                      pending=["broken_csv"]))
+    with serving(folder) as base:
+        _, listing = get_json(f"{base}/api/scans?sort=plausibility")
+        _, pred = get_json(f"{base}/api/scans/test_0001/prediction")
+        _, none = get_json(f"{base}/api/scans/test_0002/prediction")
+    # highest d2 first (a tie by name), then the rest by name: test_0002 has a prediction
+    # without a d2, broken_csv's is pending, broken_ply has none (its PLY is unreadable)
+    assert [r["name"] for r in listing["scans"]] == [
+        "test_0001", "test_0003", "cameras", "test_0000", "broken_csv", "broken_ply",
+        "test_0002"]
+    assert [r["plausibility"] for r in listing["scans"]] == [50.0, 50.0, 7.5, 3.0, None,
+                                                              None, None]
+    assert listing["pending"] == 1
+    assert pred["plausibility"] == 50.0 and pred["method"] == "shape"
+    assert pred["placed"] == [False, False, True, False, True, False]
+    assert none["plausibility"] is None and none["placed"] == [False] * M
 
 
 # ----------------------------------------------------------------------------- clouds
@@ -213,18 +281,60 @@ def test_prediction_and_heat_are_the_models_on_the_whole_cloud(root, predictor):
         status, pred = get_json(f"{base}/api/scans/test_0002/prediction")
         _, ctype, heat = request(f"{base}/api/scans/test_0002/heat")
         _, scan = get_json(f"{base}/api/scans/test_0002")
-    p = predict_scan(predictor, root / io.CLOUDS / "test_0002.ply")
+    p = predict_scan(predictor, root / io.CLOUDS / "test_0002.ply", **PREDICT_OPTS)
     assert status == 200 and ctype == "application/octet-stream"
     np.testing.assert_array_equal(pred["keypoints"], p.keypoints.astype(np.float64))
     assert pred["confidence"] == [round(float(c), 6) for c in p.confidence]
     assert pred["low_confidence"] == [bool(c < 0.6) for c in p.confidence]
     assert pred["has_heat"] is True
+    assert pred["method"] == "refined" and pred["placed"] == [False] * M
+    assert pred["plausibility"] == round(float(p.plausibility), 4) == scan["plausibility"]
     assert heat[:4] == b"SKPH"
     n, m, _ = np.frombuffer(heat[4:16], "<u4")
     assert (n, m) == (2048, M) and len(heat) == 16 + n * m
     np.testing.assert_array_equal(np.frombuffer(heat[16:], np.uint8).reshape(n, m),
                                   quantize_heat(p.heat))
     assert scan["annotation"] == {"keypoints": None, "version": None, "error": None}
+
+
+def test_method_auto_decodes_with_the_shape_model_and_says_what_it_placed(root, predictor):
+    folder = ScanFolder(root, CATTLE, ModelPredictions(predictor, root / io.CLOUDS,
+                                                       **{**PREDICT_OPTS, "method": "auto"}))
+    with serving(folder) as base:
+        _, pred = get_json(f"{base}/api/scans/test_0003/prediction")
+        _, info = get_json(f"{base}/api/info")
+    p = predict_scan(predictor, root / io.CLOUDS / "test_0003.ply",
+                     **{**PREDICT_OPTS, "method": "shape"})
+    assert info["model"]["method"] == "shape" and info["model"]["shape_model"] is True
+    assert pred["method"] == "shape"
+    np.testing.assert_array_equal(pred["keypoints"], p.keypoints.astype(np.float64))
+    assert pred["plausibility"] == round(float(p.plausibility), 4)
+    assert pred["placed"] == [bool(v) for v in p.placed]
+
+
+def test_a_checkpoint_without_a_shape_model_has_no_plausibility(root, plain_ckpt):
+    from semkp.annotate.app import build_folder
+    folder = build_folder(_cfg(f"root={root}", f"ckpt={plain_ckpt}"))  # method=auto
+    with serving(folder) as base:
+        by_name = wait_predicted(base)
+        _, listing = get_json(f"{base}/api/scans?sort=plausibility")
+        _, pred = get_json(f"{base}/api/scans/test_0002/prediction")
+        _, info = get_json(f"{base}/api/info")
+    assert info["model"]["method"] == "refined" and info["model"]["shape_model"] is False
+    assert all(r["plausibility"] is None for r in listing["scans"])
+    assert listing["scans"] == by_name["scans"]  # no d2 anywhere: the name order
+    assert sum(r["prediction"] == "done" for r in listing["scans"]) == 6
+    assert pred["method"] == "refined" and pred["plausibility"] is None
+    assert pred["placed"] == [False] * M
+
+
+def test_method_shape_on_a_checkpoint_without_a_shape_model_is_one_line(root, plain_ckpt,
+                                                                         capsys):
+    from semkp.annotate.app import main
+    assert main(_cfg(f"root={root}", f"ckpt={plain_ckpt}", "method=shape")) == 1
+    assert capsys.readouterr().err.strip() == (
+        f"error: {plain_ckpt}: method=shape: the checkpoint carries no keypoint shape model "
+        "(train it with semkp.train, or add one: python -m semkp.shape ckpt=PATH)")
 
 
 def test_without_a_model_prediction_and_heat_say_how_to_get_one(root):
@@ -247,10 +357,15 @@ def test_predictions_read_from_semkp_predict_files(root, tiny):
     assert pred["keypoints"] == [k["position"] for k in info["keypoints"]]
     assert pred["confidence"] == [k["confidence"] for k in info["keypoints"]]
     assert pred["has_heat"] is False
+    # predict's method=auto on a checkpoint with a shape model: its d2 and placed keypoints
+    assert info["method"] == pred["method"] == "shape"
+    assert pred["plausibility"] == info["plausibility"] is not None
+    assert pred["placed"] == [k["placed"] for k in info["keypoints"]]
     assert s == 404 and "predictions read from files carry none" in body["error"]
     rows = {r["name"]: r for r in listing["scans"]}
     assert rows["test_0003"]["min_confidence"] == min(k["confidence"] for k in info["keypoints"])
     assert rows["test_0003"]["state"] == "predicted"
+    assert rows["test_0003"]["plausibility"] == info["plausibility"]
 
 
 # ----------------------------------------------------------------------------- saving

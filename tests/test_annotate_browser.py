@@ -5,6 +5,9 @@ accepts the model's keypoints, places one by clicking where a known cloud point 
 drawn, drags it, undoes and redoes, saves, and the CSV read back holds that point; a
 conflicting edit on disk and a save of unplaced keypoints show their messages on the
 page. A 20000-point synthetic scan measures the load time (reported, not asserted).
+The page opens the first scan of the queue by itself, names the open scan in its URL
+(#scan=NAME), follows back and forward and opens that scan again on a reload; the
+shape model's d2 sorts the list and shows in it.
 
 `make test-ui` runs it (marker `ui`, not part of `make test`). It needs /usr/bin/chromium
 (Debian's `chromium`) and the `ui` extra (playwright, which never downloads a browser
@@ -151,6 +154,90 @@ def client_of(page, i: int) -> tuple[float, float]:
         const s = v.project(P[{3 * i}], P[{3 * i + 1}], P[{3 * i + 2}]);
         return [r.left + s.x, r.top + s.y]; }}""")
     return s[0], s[1]
+
+
+def open_name(page) -> str:
+    return page.evaluate("window.annotate.scan.name")
+
+
+def list_names(page) -> list[str]:
+    return page.eval_on_selector_all("tr[data-name]", "(trs) => trs.map((t) => t.dataset.name)")
+
+
+def wait_ready(page) -> None:
+    """Until the page has its list and has opened its first scan."""
+    page.wait_for_function("window.annotate && window.annotate.ready === true")
+
+
+def load(page, url: str) -> None:
+    """A fresh load of `url` (from a blank page: going from one fragment to another of
+    the same page is no new load)."""
+    page.goto("about:blank")
+    page.goto(url)
+    wait_ready(page)
+
+
+def wait_predicted(page) -> None:
+    page.wait_for_function("window.annotate.rows.length > 0 && "
+                           "document.querySelector('#pending').textContent === ''")
+
+
+def test_the_url_names_the_open_scan_and_a_reload_opens_it(page_on):
+    page, root, folder = page_on
+    base = page.url.split("#", 1)[0]
+    # opened with no scan named: the first of the list is open, and the URL names it
+    assert page.evaluate("window.annotate.scan !== null")
+    assert page.url == f"{base}#scan={open_name(page)}"
+    # once the model has predicted every scan, a fresh load opens the first of the
+    # review queue (least confident first), as the server orders it
+    wait_predicted(page)
+    load(page, base)
+    queue = [r["name"] for r in folder.listing("doubt")["scans"]]
+    assert page.input_value("#sort") == "doubt" and list_names(page) == queue
+    assert open_name(page) == queue[0] and page.url == f"{base}#scan={queue[0]}"
+
+    # opening another scan names it in the URL; back and forward follow the URL
+    other = queue[3]
+    open_scan(page, other)
+    assert page.url == f"{base}#scan={other}"
+    page.go_back()
+    page.wait_for_function(f"window.annotate.scan.name === {queue[0]!r}")
+    assert page.url == f"{base}#scan={queue[0]}"
+    page.go_forward()
+    page.wait_for_function(f"window.annotate.scan.name === {other!r}")
+    # a reload opens the scan the URL names
+    page.reload()
+    wait_ready(page)
+    assert open_name(page) == other and page.url == f"{base}#scan={other}"
+
+    # a name not in the folder opens the first of the queue (and the URL says so)
+    shutil.copy(root / io.CLOUDS / "test_0001.ply", root / io.CLOUDS / "cow+1.ply")
+    load(page, f"{base}#scan=nosuch")
+    first = list_names(page)[0]
+    assert open_name(page) == first and page.url == f"{base}#scan={first}"
+    # names are URL-encoded
+    open_scan(page, "cow+1")
+    assert page.url == f"{base}#scan=cow%2B1"
+    load(page, f"{base}#scan=cow%2B1")
+    assert open_name(page) == "cow+1"
+
+
+def test_the_shape_models_d2_sorts_the_list_and_shows_in_it(page_on):
+    page, root, folder = page_on
+    wait_predicted(page)
+    page.select_option("#sort", "plausibility")
+    order = folder.listing("plausibility")["scans"]
+    page.wait_for_function("document.querySelector('tr[data-name]').dataset.name === "
+                           f"{order[0]['name']!r}")
+    assert list_names(page) == [r["name"] for r in order]
+    d2 = [r["plausibility"] for r in order if r["plausibility"] is not None]
+    assert d2 == sorted(d2, reverse=True) and len(d2) == 7  # all but broken_ply
+    assert page.is_visible("#scan-table td.plaus")  # the tiny model carries a shape model
+    shown = page.inner_text(f"tr[data-name='{order[0]['name']}'] td.plaus")
+    assert float(shown) == pytest.approx(d2[0], rel=0.5)  # compact: 2 or 3 digits
+    open_scan(page, order[0]["name"])
+    page.wait_for_function("document.querySelector('#shape-note').textContent"
+                           f".startsWith('shape d2 {shown} (higher')")
 
 
 def test_annotate_a_scan_in_chromium(page_on, capsys):

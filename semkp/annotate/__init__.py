@@ -2,11 +2,12 @@
 
 A local web app over a folder in the original layout (ROOT/clouds/*.ply,
 ROOT/annotations/*.csv): a list of the scans with their state and, with a model, their
-lowest keypoint confidence (a review queue, least sure first); a WebGL view of the
-cloud (three.js, vendored under static/vendor/three) coloured by camera, height or
-predicted heat; keypoints placed by clicking the cloud, moved by dragging, undo/redo,
-the model's keypoints as a first draft; saves written atomically, with edits made
-elsewhere detected. User guide: docs/annotate.md.
+lowest keypoint confidence and, with a shape model, their keypoints' plausibility (d2)
+(a review queue, least sure or least plausible first); the open scan named in the URL
+(#scan=NAME); a WebGL view of the cloud (three.js, vendored under static/vendor/three)
+coloured by camera, height or predicted heat; keypoints placed by clicking the cloud,
+moved by dragging, undo/redo, the model's keypoints as a first draft; saves written
+atomically, with edits made elsewhere detected. User guide: docs/annotate.md.
 
     folder.py       the scan folder: list, clouds, annotations, saves (no HTTP)
     predictions.py  first drafts: a checkpoint (or the bundled model) or predict's files

@@ -37,8 +37,11 @@ def build_folder(cfg):
             raise SemkpError(f"the checkpoint's keypoints {list(predictor.schema.names)} are "
                              f"not those of keypoints= {list(schema.names)}; pass the "
                              "matching keypoints=NAME", predictor.path)
-        predictions = ModelPredictions(predictor, root / io.CLOUDS, method=cfg.method,
-                                       radius=float(cfg.radius), seed=int(cfg.seed))
+        try:  # method=shape on a checkpoint without a shape model: one line, now
+            predictions = ModelPredictions(predictor, root / io.CLOUDS, method=cfg.method,
+                                           radius=float(cfg.radius), seed=int(cfg.seed))
+        except SemkpError as e:
+            raise SemkpError(str(e), predictor.path) from None
         meta = predictor.meta
     else:
         folder = cfg.get("predictions") or root / "predictions"

@@ -44,10 +44,24 @@ from semkp.scan import KeypointSchema
 #: request can name a file outside ROOT.
 SCAN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9._+-]*$")
 CLOUD_MAGIC, HEAT_MAGIC = b"SKPC", b"SKPH"
-SORT_KEYS = ("name", "doubt", "state")
 #: Clouds whose arrays are kept in memory (the list needs only each one's size and
 #: error, kept for all; a 20000-point cloud is 400 kB).
 CLOUD_CACHE = 16
+
+
+def _by_value(field: str, sign: float):
+    """A list row's sort key: rows with `field` first, by sign * value (1: lowest first,
+    -1: highest first), then those without it; ties and the rest by name."""
+    return lambda r: (r[field] is None, sign * (r[field] or 0.0), r["name"])
+
+
+_STATE_ORDER = {"broken": 0, "neither": 1, "predicted": 2, "annotated": 3}
+#: The listing's orders (ScanFolder.listing says what each is for).
+SORTS = {"name": lambda r: r["name"],
+         "doubt": _by_value("min_confidence", 1.0),
+         "plausibility": _by_value("plausibility", -1.0),
+         "state": lambda r: (_STATE_ORDER[r["state"]], r["name"])}
+SORT_KEYS = tuple(SORTS)
 
 
 class NotFound(SemkpError):
@@ -251,6 +265,7 @@ class ScanFolder:
                "annotated": ann["keypoints"] is not None,
                "prediction": None, "prediction_error": None,
                "min_confidence": None, "doubtful_keypoint": None, "low_confidence": None,
+               "plausibility": None,
                "preprocess": None if self.jobs is None else self.jobs.status(name)}
         if pred is not None:
             row["prediction"], row["prediction_error"] = pred["state"], pred["error"]
@@ -259,24 +274,23 @@ class ScanFolder:
                 j = int(conf.argmin())
                 row.update(min_confidence=round(float(conf[j]), 6),
                            doubtful_keypoint=self.schema.names[j],
-                           low_confidence=bool(conf[j] < self.low_confidence))
+                           low_confidence=bool(conf[j] < self.low_confidence),
+                           plausibility=pred.get("plausibility"))
         return row
 
     def listing(self, sort: str = "name") -> dict:
         """{scans: rows in `sort` order, pending: predictions still being computed}.
 
         sort=doubt is the review queue: scans with a prediction by their lowest keypoint
-        confidence, least sure first, then the rest by name. sort=state: broken,
-        neither, predicted, annotated (what needs work first), then by name."""
+        confidence, least sure first, then the rest by name. sort=plausibility is the
+        other review queue, for a model with a shape model: scans by their keypoints'
+        d2 under it, least like an animal (highest d2) first, then the rest (no
+        prediction yet, or a checkpoint without a shape model) by name. sort=state:
+        broken, neither, predicted, annotated (what needs work first), then by name."""
         if sort not in SORT_KEYS:
             raise SemkpError(f"sort={sort}: expected one of {', '.join(SORT_KEYS)}")
         rows = [self.row(n) for n in self.names()]
-        if sort == "doubt":
-            rows.sort(key=lambda r: (r["min_confidence"] is None, r["min_confidence"] or 0.0,
-                                     r["name"]))
-        elif sort == "state":
-            order = {"broken": 0, "neither": 1, "predicted": 2, "annotated": 3}
-            rows.sort(key=lambda r: (order[r["state"]], r["name"]))
+        rows.sort(key=SORTS[sort])
         pending = sum(r["prediction"] == "pending" for r in rows)
         return {"scans": rows, "pending": pending}
 
@@ -294,13 +308,19 @@ class ScanFolder:
 
     def prediction(self, name: str) -> dict:
         """The model's keypoints and confidences for the scan (computed now if needed):
-        {keypoints (m) [x, y, z], confidence (m), low_confidence (m) bools, has_heat}."""
+        {keypoints (m) [x, y, z], confidence (m), low_confidence (m) bools, has_heat,
+        source, method, plausibility (d2 under the shape model, None without one),
+        placed (m) bools: keypoints the shape decoder placed from the others}."""
         pred = self._prediction(name)
         conf = np.asarray(pred["confidence"], dtype=np.float64)
+        placed = pred.get("placed")
         return {"keypoints": np.asarray(pred["keypoints"]).tolist(),
                 "confidence": [round(float(c), 6) for c in conf],
                 "low_confidence": (conf < self.low_confidence).tolist(),
-                "has_heat": pred.get("heat") is not None, "source": pred.get("source")}
+                "has_heat": pred.get("heat") is not None, "source": pred.get("source"),
+                "method": pred.get("method"), "plausibility": pred.get("plausibility"),
+                "placed": (np.zeros(len(conf), bool) if placed is None
+                           else np.asarray(placed, bool)).tolist()}
 
     def heat_bytes(self, name: str) -> bytes:
         pred = self._prediction(name)

@@ -7,9 +7,16 @@
                        confidences, no heat), by default ROOT/predictions/
 
 Both answer `status(name, key)` (for the list: None when there is no prediction, else
-{state: done | pending | failed, confidence, error}) and `get(name, path, key)`
-({keypoints (m, 3) metres, confidence (m,), heat (n, m) uint8 or None, error, source}).
-`key` is the PLY's (mtime_ns, size): a cloud that changes is predicted again.
+{state: done | pending | failed, confidence, plausibility, error}) and `get(name, path,
+key)` ({keypoints (m, 3) metres, confidence (m,), plausibility, placed (m,) bool or None,
+method, heat (n, m) uint8 or None, error, source}). `key` is the PLY's (mtime_ns, size):
+a cloud that changes is predicted again.
+
+`plausibility` is the keypoint configuration's squared Mahalanobis distance d2 under the
+checkpoint's keypoint shape model (semkp.shape; higher: less like an animal), None when
+the checkpoint (or the file) has none; `placed` marks the keypoints the shape decoder put
+where the others say because their heat had no support. The review queue sorts by the
+first and the page marks the second: both point at a prediction to check by eye.
 """
 from __future__ import annotations
 
@@ -43,6 +50,23 @@ def quantize_heat(heat: np.ndarray) -> np.ndarray:
     return np.round(np.clip(heat, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
+def plausibility_value(d2) -> float | None:
+    """A prediction's d2 as the API carries it: a float rounded to 4 decimals (as
+    predict's JSON), None when there is none or it is not finite (JSON has no inf, and a
+    row without a number sorts with those that have no shape model)."""
+    if d2 is None or isinstance(d2, bool) or not isinstance(d2, (int, float, np.number)):
+        return None
+    d2 = float(d2)
+    return round(d2, 4) if np.isfinite(d2) else None
+
+
+def blank(key, source: str, error: str | None = None) -> dict:
+    """A result without keypoints: a scan that could not be predicted (its row shows
+    `error`), or one whose file is still to be read. Every result has the same keys."""
+    return {"key": key, "keypoints": None, "confidence": None, "plausibility": None,
+            "placed": None, "method": None, "error": error, "source": source}
+
+
 class ModelPredictions:
     """A loaded semkp.inference.Predictor over the folder's scans (see the module docstring)."""
 
@@ -51,6 +75,8 @@ class ModelPredictions:
         self.predictor = predictor
         self.clouds = Path(clouds)  # ROOT/clouds: where the worker finds NAME.ply
         self.method, self.radius, self.seed = method, float(radius), int(seed)
+        # method=shape without a shape model in the checkpoint: one line now, not per scan
+        self.resolved = predictor.method_of(method)
         self._done: dict[str, dict] = {}             # name -> result without heat
         self._heat: OrderedDict[str, tuple] = OrderedDict()  # name -> (key, heat)
         self._lock = threading.Lock()                # the two dicts above
@@ -62,18 +88,20 @@ class ModelPredictions:
     def describe(self) -> dict:
         p = self.predictor
         return {"kind": "model", "path": None if p.path is None else str(p.path),
-                "n_points": p.n_points, "method": self.method}
+                "n_points": p.n_points, "method": self.resolved,
+                "shape_model": p.decoder is not None}
 
     def status(self, name: str, key) -> dict:
         with self._lock:
             r = self._done.get(name)
             if r is not None and r["key"] == key:
                 return {"state": "failed" if r["error"] else "done",
-                        "confidence": r["confidence"], "error": r["error"]}
+                        "confidence": r["confidence"], "plausibility": r["plausibility"],
+                        "error": r["error"]}
             if name not in self._queued:
                 self._queued.add(name)
                 self._queue.put((name, key))
-        return {"state": "pending", "confidence": None, "error": None}
+        return {"state": "pending", "confidence": None, "plausibility": None, "error": None}
 
     def get(self, name: str, path: Path, key) -> dict:
         """The prediction for the scan, computed now when missing or stale (or when its
@@ -93,14 +121,15 @@ class ModelPredictions:
             try:
                 p = predict_scan(self.predictor, path, method=self.method, radius=self.radius,
                                  seed=self.seed, full_cloud=True, tta=1)  # heat for every point
+                placed = (np.zeros(len(p.confidence), bool) if p.placed is None
+                          else np.asarray(p.placed, bool))
                 r = {"key": key, "keypoints": p.keypoints.astype(np.float64),
-                     "confidence": p.confidence.astype(np.float64), "error": None,
-                     "source": "model"}
+                     "confidence": p.confidence.astype(np.float64),
+                     "plausibility": plausibility_value(p.plausibility), "placed": placed,
+                     "method": p.method, "error": None, "source": "model"}
                 heat = quantize_heat(p.heat)
             except SemkpError as e:
-                r = {"key": key, "keypoints": None, "confidence": None, "error": str(e),
-                     "source": "model"}
-                heat = None
+                r, heat = blank(key, "model", str(e)), None
         with self._lock:
             self._done[name] = r
             if heat is not None:
@@ -124,13 +153,13 @@ class ModelPredictions:
                 self._compute(name, path, key)
             except Exception as e:  # a bug must not kill the worker: report it on the row
                 with self._lock:
-                    self._done[name] = {"key": key, "keypoints": None, "confidence": None,
-                                        "error": f"prediction failed ({type(e).__name__}: {e})",
-                                        "source": "model"}
+                    self._done[name] = blank(key, "model", f"prediction failed "
+                                                                f"({type(e).__name__}: {e})")
 
 
 class FilePredictions:
-    """The NAME.json files of `python -m semkp.predict` in `folder` (no heat)."""
+    """The NAME.json files of `python -m semkp.predict` in `folder` (no heat; plausibility
+    and placed where predict wrote them, i.e. from a checkpoint with a shape model)."""
 
     def __init__(self, folder: str | Path, schema: KeypointSchema):
         self.folder = Path(folder).expanduser()
@@ -152,7 +181,7 @@ class FilePredictions:
             hit = self._cache.get(name)
         if hit is not None and hit[0] == key:
             return hit[1]
-        r = {"keypoints": None, "confidence": None, "error": None, "source": str(path)}
+        r = blank(key, str(path))
         try:
             info = json.loads(path.read_text())
             kps = info["keypoints"]
@@ -164,7 +193,11 @@ class FilePredictions:
             conf = np.array([k["confidence"] for k in kps], dtype=np.float64)
             if not (np.isfinite(kp).all() and np.isfinite(conf).all()):
                 raise SemkpError("prediction holds NaN or inf", path)
-            r.update(keypoints=kp, confidence=conf)
+            placed = np.array([bool(k.get("placed", False)) for k in kps], dtype=bool)
+            method = info.get("method")
+            r.update(keypoints=kp, confidence=conf, placed=placed,
+                     method=method if isinstance(method, str) else None,
+                     plausibility=plausibility_value(info.get("plausibility")))
         except SemkpError as e:
             r["error"] = str(e)
         except (OSError, ValueError, KeyError, TypeError) as e:
@@ -179,7 +212,7 @@ class FilePredictions:
         if r is None:
             return None
         return {"state": "failed" if r["error"] else "done", "confidence": r["confidence"],
-                "error": r["error"]}
+                "plausibility": r["plausibility"], "error": r["error"]}
 
     def get(self, name: str, path: Path, key) -> dict | None:
         r = self._read(name)

@@ -5,10 +5,12 @@ Routes (JSON unless said; errors are {"error": "one line"} with the status below
     GET  /                               the page (static/index.html)
     GET  /static/PATH                    the page's files (static/), vendored three.js
     GET  /api/info                       root, keypoint names and colours, model, options
-    GET  /api/scans?sort=name|doubt|state  {scans: [row], pending}  (folder.ScanFolder.row)
+    GET  /api/scans?sort=name|doubt|plausibility|state
+                                         {scans: [row], pending}  (folder.ScanFolder.row)
     GET  /api/scans/NAME                 row + annotation {keypoints, version, error}
     GET  /api/scans/NAME/cloud           binary points + camera ids (folder.encode_cloud)
-    GET  /api/scans/NAME/prediction      {keypoints, confidence, low_confidence, has_heat}
+    GET  /api/scans/NAME/prediction      {keypoints, confidence, low_confidence, has_heat,
+                                          method, plausibility, placed}
     GET  /api/scans/NAME/heat            binary uint8 heat (folder.encode_heat)
     PUT  /api/scans/NAME/annotation      {keypoints, base_version, force} -> {version}
 

@@ -1,6 +1,7 @@
 // The annotation page: the scan list (a review queue), the keypoint panel, editing
-// (place, drag, undo/redo, accept the model's), saving, keyboard shortcuts.
-// State lives here; drawing is viewer.js, the server's API is api.js.
+// (place, drag, undo/redo, accept the model's), saving, keyboard shortcuts, the open
+// scan named in the URL (#scan=NAME). State lives here; drawing is viewer.js, the
+// server's API is api.js.
 import * as api from './api.js';
 import { cameraColors, flatColors, heatColors, heightColors } from './colors.js';
 import { History, sameState } from './history.js';
@@ -36,7 +37,13 @@ function message(text, kind = 'error') {
 }
 
 // ----------------------------------------------------------------------------- the list
-const fmtConf = (c) => (c === null || c === undefined ? '' : c.toFixed(2));
+const has = (v) => v !== null && v !== undefined;
+const fmtConf = (c) => (has(c) ? c.toFixed(2) : '');
+// a shape model's d2 in at most 4 characters: 7.3, 42.0 -> 42, 1234, 2e+5
+const fmtD2 = (d) => (!has(d) ? '' : d < 10 ? d.toFixed(1) : d < 1e4 ? d.toFixed(0)
+  : d.toExponential(0));
+const D2_TITLE = 'shape d2: how unlike an animal the model\'s keypoints are ' +
+  '(squared Mahalanobis distance under the checkpoint\'s shape model; higher is less plausible)';
 
 async function refreshList() {
   const { scans, pending } = await api.listScans($('sort').value);
@@ -51,21 +58,26 @@ async function refreshList() {
       (r.preprocess.message ? ` (${r.preprocess.message})` : '') : '';
     tr.title = [why, pre].filter(Boolean).join('\n');
     const conf = r.prediction === 'pending' ? '…' : fmtConf(r.min_confidence);
-    tr.innerHTML = '<td class="name"></td><td class="state"></td><td class="conf"></td>';
+    tr.innerHTML = '<td class="name"></td><td class="state"></td><td class="conf"></td>' +
+                   '<td class="plaus"></td>';
     tr.children[0].textContent = r.name;
     tr.children[1].textContent = r.state + (r.preprocess ? ` · ${r.preprocess.state}` : '');
     tr.children[2].textContent = conf;
     if (r.low_confidence) tr.children[2].classList.add('low');
     if (r.doubtful_keypoint) tr.children[2].title = `lowest: ${r.doubtful_keypoint}`;
+    tr.children[3].textContent = fmtD2(r.plausibility);
+    if (has(r.plausibility)) tr.children[3].title = `${D2_TITLE}: ${r.plausibility}`;
     if (r.error) {
       const err = document.createElement('tr');
       err.className = 'error-line';
-      err.innerHTML = '<td colspan="3"></td>';
+      err.innerHTML = '<td colspan="4"></td>';
       err.firstChild.textContent = r.error;
       return [tr, err];
     }
     return [tr];
   }).flat());
+  // the shape column only where a shape model gave some row its d2
+  $('scan-table').classList.toggle('shape', scans.some((r) => has(r.plausibility)));
   $('pending').textContent = pending ? `predicting ${pending} scan(s)…` : '';
   const busy = pending || scans.some((r) => r.preprocess &&
     ['queued', 'running'].includes(r.preprocess.state));
@@ -89,11 +101,42 @@ function step(delta) {
   openScan(names[(k + delta + names.length) % names.length]);
 }
 
+// ----------------------------------------------------------------------------- the URL
+// The open scan is named in the URL's fragment, #scan=NAME (URL-encoded): a reload or a
+// copied link opens it again, and back / forward step through the scans opened.
+const URL_KEY = 'scan=';
+
+function scanInUrl() {
+  const hash = window.location.hash.slice(1);
+  if (!hash.startsWith(URL_KEY)) return null;
+  try { return decodeURIComponent(hash.slice(URL_KEY.length)); } catch (e) { return null; }
+}
+
+/** Name the scan in the URL: 'push' (a history entry, for back), 'replace' or 'none'. */
+function nameInUrl(name, how) {
+  if (how === 'none' || scanInUrl() === name) return;
+  const url = `#${URL_KEY}${encodeURIComponent(name)}`;
+  if (how === 'replace') window.history.replaceState(null, '', url);
+  else window.history.pushState(null, '', url);
+}
+
+// back / forward, or a fragment typed into the address bar
+window.addEventListener('popstate', () => {
+  const name = scanInUrl();
+  if (name && name !== app.opening && app.rows.some((r) => r.name === name)) {
+    openScan(name, 'none');
+  }
+});
+
 // ----------------------------------------------------------------------------- a scan
 const unsaved = () => app.scan && !sameState(app.history.state(), app.saved);
 
-async function openScan(name) {
-  if (unsaved() && !window.confirm(`Unsaved keypoints on ${app.scan.name}: discard them?`)) return;
+/** Open a scan; `url` says how the URL comes to name it (nameInUrl). */
+async function openScan(name, url = 'push') {
+  if (unsaved() && !window.confirm(`Unsaved keypoints on ${app.scan.name}: discard them?`)) {
+    nameInUrl(app.scan.name, 'replace');  // back/forward moved the URL: it names the open one
+    return;
+  }
   app.opening = name;
   const t0 = performance.now();
   message('');
@@ -110,6 +153,7 @@ async function openScan(name) {
   const m = app.info.keypoints.length;
   app.scan = { name, row: scan, cloud, heat: null, prediction: null,
                baseVersion: scan.annotation.version };
+  nameInUrl(name, url);
   app.forceNext = false;
   const state = scan.annotation.keypoints || new Array(m).fill(null);
   app.history.reset(state);
@@ -192,12 +236,14 @@ function update() {
     li.querySelector('.where').textContent = state[j] ? 'placed' : '—';
     if (pred) {
       const c = li.querySelector('.kconf');
-      c.textContent = pred.confidence[j].toFixed(2);
-      c.title = 'the model\'s confidence (peak heat)';
+      c.textContent = pred.confidence[j].toFixed(2) + (pred.placed[j] ? '*' : '');
+      c.title = 'the model\'s confidence (peak heat)' + (pred.placed[j] ? PLACED_TITLE : '');
       if (pred.low_confidence[j]) c.classList.add('low');
+      if (pred.placed[j]) li.classList.add('shape-placed');
     }
     return li;
   }));
+  shapeNote(pred, kps);
   $('undo').disabled = !app.history.canUndo;
   $('redo').disabled = !app.history.canRedo;
   $('accept').disabled = !pred;
@@ -205,6 +251,25 @@ function update() {
   $('save').textContent = unsaved() ? 'save *' : 'save';
   document.querySelector('input[value=heat]').disabled = !(app.scan && app.scan.heat);
   drawLegend();
+}
+
+const PLACED_TITLE = '; * placed by the shape model from the other keypoints (its heat ' +
+  'had no support): check it';
+
+/** Under the keypoint list: the prediction's shape d2 and the keypoints the shape
+ *  decoder placed from the others (nothing for a checkpoint without a shape model). */
+function shapeNote(pred, kps) {
+  const box = $('shape-note');
+  const lines = [];
+  if (pred && has(pred.plausibility)) {
+    lines.push(`shape d2 ${fmtD2(pred.plausibility)} (higher: less like an animal)`);
+  }
+  const placed = pred ? kps.filter((k, j) => pred.placed[j]).map((k) => k.name) : [];
+  if (placed.length) {
+    lines.push(`* placed from the others (no heat support): ${placed.join(', ')}`);
+  }
+  box.textContent = lines.join('\n');
+  box.title = lines.length ? D2_TITLE : '';
 }
 
 function drawLegend() {
@@ -376,6 +441,10 @@ async function start() {
   $('sort').value = model ? 'doubt' : 'name';
   update();
   await refreshList();
+  // the scan the URL names (a reload, a link), else the first of the queue
+  const named = scanInUrl();
+  const first = app.rows.find((r) => r.name === named) || app.rows[0];
+  if (first) await openScan(first.name, 'replace');
   app.ready = true;
 }
 start().catch((e) => message(`cannot start: ${e.message}`));
