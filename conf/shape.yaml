@@ -15,7 +15,7 @@ defaults:
 
 ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pretrained`
 annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
-floor: 0.01         # the shape model's isotropic floor, in the mean shape's unit (~1.6 m)
+floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6 m); null: the network's own validation error
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
 

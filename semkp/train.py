@@ -202,8 +202,8 @@ def _store_shape_decoder(model, output_dir: Path) -> None:
     for path in sorted((output_dir / "checkpoints").glob("*.ckpt")):
         update_checkpoint_meta(path, keys)
     fit = meta.get("shape_decoder_fit") or {}
-    log.info("shape decoder: weight %s, missing heat %.3f (validation RMSE by weight: %s)",
-             fit.get("weight"), fit.get("missing_heat", float("nan")), fit.get("val_rmse_cm_by_weight"))
+    log.info("shape decoder: weight %s, missing heat %s, floor %s (validation RMSE: %s)",
+             fit.get("weight"), fit.get("missing_heat"), fit.get("floor"), fit.get("val_rmse_cm"))
 
 
 # ----------------------------------------------------------------------------- resume

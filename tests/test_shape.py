@@ -175,14 +175,21 @@ def test_branch_and_bound_finds_the_exact_minimum(model, seed):
     np.testing.assert_allclose(got.keypoints, X, atol=1e-9)
 
 
-def test_choose_settings_takes_the_strongest_weight_that_costs_validation_nothing(model):
+def test_choose_settings_takes_the_strongest_setting_that_costs_validation_nothing():
     scans = [cloud_with_heat(seed=s)[:2] + (COW,) for s in range(3)]
-    settings, report = choose_settings(model, scans, weights=(0.0, 0.3, 1.0, 3.0))
-    rmse = report["val_rmse_cm_by_weight"]
-    assert rmse["0"] > rmse["1"]  # alone, every scan takes the decoy
+    model, settings, report = choose_settings(herd(), PERM, scans, weights=(0.0, 0.3, 1.0, 3.0),
+                                              missing_heats=(1e-3, 0.05))
+    rmse = report["val_rmse_cm"]
+    assert rmse["w=0,missing=0.001"] > rmse["w=1,missing=0.001"]  # alone, every scan takes the decoy
     best = min(rmse.values())
-    assert settings.weight == max(float(w) for w, r in rmse.items() if r <= best * 1.01)
-    assert 0.02 <= settings.missing_heat <= 0.5
+    strongest = max((float(k.split(",")[0][2:]), float(k.split("=")[2])) for k, r in rmse.items()
+                    if r <= best * 1.01)
+    assert (settings.weight, settings.missing_heat) == strongest
+    # the floor is the network's own error (here the refined decoy: ~30 cm on 1 of 6
+    # keypoints) over the herd's size, clipped
+    assert model.floor == report["floor"] and 0.01 <= model.floor <= 0.08
+    fixed, _, _ = choose_settings(herd(), PERM, scans, floor=0.03, weights=(1.0,), missing_heats=(0.01,))
+    assert fixed.floor == 0.03
 
 
 def test_decoder_meta_round_trip_and_method_resolution(model):
@@ -232,7 +239,7 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     from semkp.inference import load_model, read_checkpoint
     from semkp.predict import predict_path
     fit = read_checkpoint(tiny_ckpt["ckpt"])["hyper_parameters"]["meta"]["shape_decoder_fit"]
-    assert fit["n_val_scans"] >= 1 and set(fit["val_rmse_cm_by_weight"]) == {"0", "0.03", "0.1", "0.3", "1", "3"}
+    assert fit["n_val_scans"] >= 1 and len(fit["val_rmse_cm"]) == 1 + 5 * 4  # w=0 once, 5 x 4
     assert "test/shape/kp_rmse" in tiny_ckpt["metrics"]
     p = load_model(tiny_ckpt["ckpt"])
     assert p.decoder is not None and p.method_of("auto") == "shape"

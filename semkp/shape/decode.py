@@ -4,10 +4,10 @@
       -> keypoints (m, 3) metres, the chosen points, which keypoints were placed from the
          others, and the configuration's plausibility (d2 under the shape model)
 
-1. Candidates: per keypoint, the modes of its heat: the hottest of its `top_points`
-   hottest points, then greedily the hottest one farther than `nms_radius` from every
-   mode taken, up to `n_candidates`, keeping modes with at least `min_relative_heat` of
-   the peak. Each mode is refined as `refined` refines the argmax (the heat-weighted mean
+1. Candidates: per keypoint, the modes of its heat: among its `top_points` hottest
+   points, those with no hotter point within `nms_radius` (local maxima, not the flanks
+   of one peak), the hottest `n_candidates` of them, keeping modes with at least
+   `min_relative_heat` of the peak. Each mode is refined as `refined` refines the argmax (the heat-weighted mean
    of the points within `radius`), so the search scores the positions it will return.
    One more candidate per keypoint is "placed": the conditional mean of the shape model
    given the other keypoints, for a keypoint whose heat has no support (its cameras
@@ -102,22 +102,26 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     t = min(int(s.top_points), n)
     vals, rows = torch.topk(h, t, dim=0)                                   # (t, m)
     pos = p[rows]                                                          # (t, m, 3)
-    alive = torch.ones(t, m, dtype=torch.bool)
-    picks, pick_vals = [], []
-    floor = vals[0] * float(s.min_relative_heat)                           # (m,)
+    # a mode is a local maximum: no hotter point within nms_radius. Any point hotter than
+    # one of the t hottest is itself among them, so the test within them is exact.
+    # topk sorts, so "hotter" is "earlier in the list": a strictly lower triangle.
     r2 = float(s.nms_radius) ** 2
+    pj = pos.transpose(0, 1)                                               # (m, t, 3)
+    near = torch.cdist(pj, pj).square() < r2                               # (m, t, t)
+    earlier = torch.ones(t, t, dtype=torch.bool).tril(-1)
+    is_mode = ~(near & earlier).any(-1)                                    # (m, t)
+    floor = vals[0] * float(s.min_relative_heat)                           # (m,)
+    ok = is_mode & (vals.T >= floor[:, None]) & (vals.T >= 0)              # (m, t)
+    # the first n_candidates modes of each keypoint, in order of heat
+    rank = ok.cumsum(1) - 1
+    take = ok & (rank < int(s.n_candidates))
+    k_max = int(s.n_candidates)
+    picks = torch.full((m, k_max), -1, dtype=torch.long)
+    pick_vals = torch.zeros(m, k_max, dtype=vals.dtype)
+    jj, ii = torch.nonzero(take, as_tuple=True)
+    picks[jj, rank[jj, ii]] = rows[ii, jj]
+    pick_vals[jj, rank[jj, ii]] = vals[ii, jj]
     cols = torch.arange(m)
-    for _ in range(int(s.n_candidates)):  # a loop over modes (<= 6), vectorised over keypoints
-        score = torch.where(alive, vals, torch.full_like(vals, -1.0))
-        k = score.argmax(0)                                                # (m,)
-        v = score[k, cols]
-        ok = (v >= floor) & (v >= 0)
-        picks.append(torch.where(ok, rows[k, cols], torch.full_like(k, -1)))
-        pick_vals.append(v)
-        d2 = (pos - pos[k, cols].unsqueeze(0)).square().sum(-1)           # (t, m)
-        alive &= ~(d2 < r2)
-    picks = torch.stack(picks, 1)                                          # (m, K)
-    pick_vals = torch.stack(pick_vals, 1)
     valid = picks >= 0
     # refine every candidate at once: heat-weighted mean of its channel within radius
     flat = picks.clamp_min(0).reshape(-1)                                  # (m*K,)

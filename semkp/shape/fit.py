@@ -3,11 +3,11 @@
 - `configurations_of(files)`: the annotated keypoints (N, m, 3) of preprocessed scans;
 - `read_annotation_folder(folder)`: of a folder of annotation CSVs (a user's real ones),
   skipping unreadable files with one line each;
-- `choose_settings(model, scans)`: the decoder's `missing_heat` (the 1st percentile of the
-  validation keypoints' peak heat: a keypoint placed from the others is charged as a
-  barely seen one) and its `weight` (the largest of WEIGHTS whose validation RMSE is
-  within TOLERANCE of the best one, so the shape term is as strong as the validation
-  scans allow without costing them accuracy). Never a test set.
+- `choose_settings(configurations, perm, scans)`: the shape model's floor (the network's
+  own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
+  strongest pair whose validation RMSE is within TOLERANCE of the best one, so the shape
+  term is as strong as the validation scans allow without costing them accuracy).
+  Never a test set.
 - `fit_decoder(...)`: both, for a network and a data module (training's last step, and
   `python -m semkp.shape` for an existing checkpoint).
 """
@@ -23,15 +23,17 @@ import torch
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, search
-from semkp.shape.model import DEFAULT_FLOOR, ShapeModel
+from semkp.shape.model import ShapeModel
 
 #: Shape weights tried on the validation scans (0: each keypoint's best mode alone).
-WEIGHTS = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0)
-#: The largest weight within this share of the best validation RMSE is chosen.
+WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
+#: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
+MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
+#: The strongest setting within this share of the best validation RMSE is chosen.
 TOLERANCE = 0.01
-#: Quantile of the validation keypoints' peak heat that a placed keypoint is charged as.
-MISSING_QUANTILE = 0.01
-MISSING_HEAT_RANGE = (0.02, 0.5)
+#: The floor (the shape model's isotropic sd, in the mean shape's unit) from the network's
+#: own error on the validation scans, clipped to this range.
+FLOOR_RANGE = (0.01, 0.08)
 
 
 def configurations_of(files: Sequence[Path]) -> np.ndarray:
@@ -65,10 +67,20 @@ def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, -1))) * 100.0)
 
 
-def choose_settings(model: ShapeModel, scans: Iterable[tuple], base: DecoderSettings | None = None,
-                    weights: Sequence[float] = WEIGHTS, tolerance: float = TOLERANCE):
-    """scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres) of the
-    validation split -> (DecoderSettings, report dict with the RMSE of every weight)."""
+def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterable[tuple],
+                    base: DecoderSettings | None = None, floor: float | None = None,
+                    weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
+                    tolerance: float = TOLERANCE):
+    """Fit the shape model and choose the decoder's knobs on validation scans.
+
+    configurations (N, m, 3) metres: the annotations the shape model is fitted on.
+    scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres) of the
+    validation split. `floor` None: the network's own error, the RMS per coordinate of
+    the refined keypoints on these scans over the herd's size (a keypoint off by the
+    network's usual error costs no more than the herd's spread says), clipped to
+    FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
+    strongest (largest weight, then the cheapest placement) whose validation RMSE is
+    within `tolerance` of the best. Returns (ShapeModel, DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth = [], []
     for heat, points, keypoints in scans:
@@ -77,19 +89,26 @@ def choose_settings(model: ShapeModel, scans: Iterable[tuple], base: DecoderSett
     if not cands:
         raise SemkpError("shape decoder: no validation scans to choose its weight on")
     truth = np.stack(truth)
-    peaks = np.concatenate([c.peak for c in cands])
-    missing = float(np.clip(np.quantile(peaks, MISSING_QUANTILE), *MISSING_HEAT_RANGE))
+    size = float(np.median(np.linalg.norm(configurations - configurations.mean(1, keepdims=True), axis=(1, 2))))
+    refined = np.stack([np.stack([c.positions[j][0] for j in range(len(c.positions))]) for c in cands])
+    net_sd = float(np.sqrt(np.mean((refined - truth) ** 2)))           # metres per coordinate
+    if floor is None:
+        floor = float(np.clip(net_sd / size, *FLOOR_RANGE))
+    model = ShapeModel.fit(configurations, flip_permutation, floor=floor)
     table = {}
     for w in weights:
-        s = replace(base, weight=float(w), missing_heat=missing)
-        pred = np.stack([search(c, model, s).keypoints for c in cands])
-        table[float(w)] = rmse_cm(pred, truth)
+        for mh in (missing_heats if w > 0 else missing_heats[:1]):
+            s = replace(base, weight=float(w), missing_heat=float(mh))
+            pred = np.stack([search(c, model, s).keypoints for c in cands])
+            table[(float(w), float(mh))] = rmse_cm(pred, truth)
     best = min(table.values())
-    chosen = max(w for w, r in table.items() if r <= best * (1.0 + tolerance))
-    settings = replace(base, weight=chosen, missing_heat=missing)
-    report = {"n_val_scans": len(cands), "val_rmse_cm_by_weight": {f"{w:g}": r for w, r in table.items()},
-              "weight": chosen, "missing_heat": missing, "tolerance": tolerance}
-    return settings, report
+    chosen = max(k for k, r in table.items() if r <= best * (1.0 + tolerance))
+    settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
+    report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
+              "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
+              "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
+              "n_fit": model.n_fit}
+    return model, settings, report
 
 
 @torch.inference_mode()
@@ -124,10 +143,9 @@ def _to(x, device):
 
 
 def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
-                device="cpu", floor: float = DEFAULT_FLOOR, base: DecoderSettings | None = None):
+                device="cpu", floor: float | None = None, base: DecoderSettings | None = None):
     """The shape model of the training split's annotations and the decoder settings
     chosen on the validation loader's scans -> (ShapeDecoder, report dict)."""
-    model = ShapeModel.fit(configurations_of(train_files), flip_permutation, floor=floor)
-    settings, report = choose_settings(model, heats_of(net, val_loader, device), base)
-    report.update(n_fit=model.n_fit, floor=model.floor)
+    model, settings, report = choose_settings(configurations_of(train_files), flip_permutation,
+                                              heats_of(net, val_loader, device), base, floor)
     return ShapeDecoder(model, settings), report

@@ -25,7 +25,6 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.decode import ShapeDecoder
     from semkp.shape.fit import choose_settings, configurations_of, heats_of, read_annotation_folder
-    from semkp.shape.model import ShapeModel
 
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"))
     bundled = pretrained.is_bundled(predictor.path)
@@ -42,10 +41,11 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         source = "training split"
     if not dm.files.get("val"):
         raise SemkpError("the data has no validation split to choose the decoder's weight on")
-    model = ShapeModel.fit(configs, perm, floor=float(cfg.get("floor", 0.01)))
-    settings, report = choose_settings(model, heats_of(predictor.net, dm.eval_loader("val"),
-                                                       predictor.device))
-    report.update(n_fit=model.n_fit, floor=model.floor, fitted_on=source)
+    floor = cfg.get("floor")
+    model, settings, report = choose_settings(
+        configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device),
+        floor=None if floor in (None, "", "null") else float(floor))
+    report.update(fitted_on=source)
     decoder = ShapeDecoder(model, settings)
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
     if bundled:
@@ -53,8 +53,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     else:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
-            f"{settings.weight:g}, missing heat {settings.missing_heat:.3f}; validation RMSE "
-            f"by weight {report['val_rmse_cm_by_weight']}; written to {predictor.path}")
+            f"{settings.weight:g}, missing heat {settings.missing_heat:g}; validation RMSE "
+            f"{report['val_rmse_cm']}; floor {model.floor:.4f}; written to {predictor.path}")
 
 
 def rewrite_bundle(path: Path, updates: dict) -> None:
