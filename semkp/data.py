@@ -28,7 +28,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from semkp import io
 from semkp.augment import augment, check_config, compute_targets
-from semkp.augment_cloud_end import augment_cloud_end
+from semkp.augment.cloud_end import augment_cloud_end
 from semkp.errors import SemkpError
 from semkp.memory import keep_freed_memory
 from semkp.scan import CATTLE, KeypointSchema, Scan

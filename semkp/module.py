@@ -17,7 +17,7 @@ from torch import nn
 from torchmetrics import MeanMetric, MinMetric
 
 from semkp.errors import SemkpError
-from semkp.metrics import KeypointError
+from semkp.inference.metrics import KeypointError
 
 
 def rng_states() -> dict:

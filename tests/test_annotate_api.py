@@ -28,7 +28,7 @@ from semkp.annotate.server import AnnotateServer, serve_in_thread
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
 from semkp.inference import load_model
-from semkp.predict import predict_path, predict_scan
+from semkp.inference.predict import predict_path, predict_scan
 from semkp.scan import CATTLE
 from test_predict import make_tiny_checkpoint  # noqa: F401  (the shared session checkpoint)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from semkp import augment as A
-from semkp.augment_cloud_end import augment_cloud_end
+from semkp.augment.cloud_end import augment_cloud_end
 from semkp.errors import SemkpError
 from tests.test_faults import cow
 

@@ -132,12 +132,12 @@ def test_sampling_study_equal_steps_gives_each_size_the_full_splits_steps():
 # ----------------------------------------------------------------------------- one source
 #: Python functions driven by a top-level config, which must take their defaults from it.
 CONFIG_FUNCTIONS = {
-    "predict": ["semkp.predict.predict_path", "semkp.predict.predict_scan"],
-    "evaluate": ["semkp.evaluate.evaluate_dataset"],
+    "predict": ["semkp.inference.predict.predict_path", "semkp.inference.predict.predict_scan"],
+    "evaluate": ["semkp.inference.evaluate.evaluate_dataset"],
     "preprocess": ["semkp.preprocess.preprocess_folder"],
-    "robustness": ["semkp.robustness_run.Options"],         # a dataclass: its fields
+    "robustness": ["semkp.robustness.run.Options"],         # a dataclass: its fields
     "annotate": ["semkp.annotate.predictions.ModelPredictions"],
-    "experiment/robustness": ["semkp.robustness_run.Options"],
+    "experiment/robustness": ["semkp.robustness.run.Options"],
 }
 
 
@@ -194,7 +194,7 @@ def test_python_takes_the_yaml_values():
     from semkp import augment
     from semkp.cli import conf_values
     from semkp.models import backbone_config
-    from semkp.predict import predict_options
+    from semkp.inference.predict import predict_options
     from semkp.preprocess import preprocess_options
     import yaml
     assert augment.check_config(None) == yaml.safe_load((CONF / "aug" / "none.yaml").read_text())

@@ -11,7 +11,7 @@ from hydra import compose, initialize_config_dir
 
 from semkp import io
 from semkp.cli import CONF_DIR
-from semkp.evaluate import evaluate, scan_metrics, spearman, summarize
+from semkp.inference.evaluate import evaluate, scan_metrics, spearman, summarize
 from semkp.scan import CATTLE
 from test_predict import make_tiny_checkpoint  # noqa: F401  (the shared session checkpoint)
 
@@ -110,7 +110,7 @@ def test_evaluate_bad_options_are_clear(tiny, tmp_path):
 
 
 def test_cli_body_prints_one_error_line_and_exits_1(tiny, tmp_path, capsys):
-    from semkp.evaluate import main
+    from semkp.inference.evaluate import main
     assert main(_cfg(tiny, tmp_path, f"ckpt={tmp_path / 'missing.ckpt'}")) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: {tmp_path / 'missing.ckpt'}: checkpoint not found"]

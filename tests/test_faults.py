@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from semkp.cameras import CameraLayout
 from semkp.errors import SemkpError
-from semkp.faults import (FAULTS, Fault, FaultSettings, add_strays, affected_by, apply_fault,
+from semkp.robustness.faults import (FAULTS, Fault, FaultSettings, add_strays, affected_by, apply_fault,
                           cut_below, drop_cameras, fault_list, fault_rng, keypoint_cameras,
                           leg_indices, move_cameras, neighbourhood_counts, read_residual,
                           recalibration, registration_error, settings_from_config)

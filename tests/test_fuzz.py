@@ -338,7 +338,7 @@ def predictor(tmp_path_factory):
 @example(cloud=np.random.default_rng(0).normal(size=(40, 3)), as_npz=True, method="refined",
          dtype="c8")
 def test_predict_scan_awkward_clouds(predictor, cloud, as_npz, method, dtype):
-    from semkp.predict import predict_scan
+    from semkp.inference.predict import predict_scan
     d = Path(tempfile.mkdtemp(prefix="semkp_fuzz_"))
     if as_npz:
         path = d / "a.npz"

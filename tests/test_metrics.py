@@ -3,7 +3,7 @@ import math
 
 import torch
 
-from semkp.metrics import KeypointError, argmax_keypoints
+from semkp.inference.metrics import KeypointError, argmax_keypoints
 
 
 def _case():

@@ -17,9 +17,9 @@ from omegaconf import OmegaConf
 from semkp import io
 from semkp.cli import CONF_DIR
 from semkp.errors import SemkpError
-from semkp.keypoints import confidence, extract_keypoints, refined_keypoints
+from semkp.inference.keypoints import confidence, extract_keypoints, refined_keypoints
 from semkp.inference import load_model
-from semkp.predict import main, predict_path, read_points
+from semkp.inference.predict import main, predict_path, read_points
 from semkp.scan import CATTLE
 from tests.conftest import TINY_DATA, TINY_PN2
 
@@ -120,7 +120,7 @@ def test_larger_scan_is_subsampled_like_preprocess_and_refined_is_selectable(tin
 
 
 def test_spread_heat_gives_each_point_its_nearest_seen_points_heat():
-    from semkp.predict import spread_heat
+    from semkp.inference.predict import spread_heat
     points = np.array([[0.0, 0, 0], [0.4, 0, 0], [0.6, 0, 0], [1.0, 0, 0]])
     heat = np.array([[1.0, 0.2], [0.0, 0.7]])
     out = spread_heat(points, np.array([0, 3]), heat)
@@ -224,7 +224,7 @@ def test_bad_scans_fail_alone_in_a_folder_through_the_cli(tiny, tmp_path):
     (inp / "nocoords.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\n"
                                        b"property float a\nproperty float b\nend_header\n1 2\n3 4\n")
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "semkp.predict", f"ckpt={tiny['ckpt']}", f"input={inp}",
+    cmd = [sys.executable, "-m", "semkp.inference.predict", f"ckpt={tiny['ckpt']}", f"input={inp}",
            f"out={out}", "progress=false"]
     r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})

@@ -126,7 +126,7 @@ def test_export_refuses_bad_runs_in_one_line_and_writes_nothing(bundle, tmp_path
 
 # ----------------------------------------------------------------------------- `pretrained`
 def test_predict_without_ckpt_uses_the_bundled_model_and_says_so(tiny, bundled, tmp_path, capsys):
-    from semkp.predict import main
+    from semkp.inference.predict import main
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("predict", overrides=["progress=false", f"input={_test_scan(tiny)}",
                                             f"out={tmp_path / 'o'}", "png=false"])
@@ -143,7 +143,7 @@ def test_predict_without_ckpt_uses_the_bundled_model_and_says_so(tiny, bundled, 
 def test_evaluate_annotate_and_init_from_accept_the_name_pretrained(tiny, bundled, tmp_path,
                                                                    monkeypatch):
     from semkp.annotate.predictions import resolve_checkpoint
-    from semkp.evaluate import default_out_dir, evaluate
+    from semkp.inference.evaluate import default_out_dir, evaluate
     assert resolve_checkpoint("pretrained") == bundled["weights"]
     monkeypatch.chdir(tmp_path)
     assert default_out_dir(bundled["weights"]) == tmp_path / "evaluation_pretrained"
@@ -160,7 +160,7 @@ def test_evaluate_annotate_and_init_from_accept_the_name_pretrained(tiny, bundle
 
 
 def test_no_bundled_file_is_one_clear_line(tiny, tmp_path, monkeypatch, capsys):
-    from semkp.predict import main
+    from semkp.inference.predict import main
     missing = tmp_path / "pkg" / "model.pt"
     monkeypatch.setattr(pretrained, "WEIGHTS", missing)
     with pytest.raises(SemkpError) as e:
@@ -235,7 +235,7 @@ def test_the_real_bundled_model_is_its_provenances_file():
 def test_the_real_bundled_model_reproduces_its_recorded_tiny_metrics(tmp_path, monkeypatch):
     """`semkp.evaluate ckpt=pretrained` on the tiny preset's test cohort gives the
     numbers recorded at export (within rounding)."""
-    from semkp.evaluate import evaluate
+    from semkp.inference.evaluate import evaluate
     from semkp.synthetic import load_preset
     monkeypatch.setattr(pretrained, "WEIGHTS", REAL_WEIGHTS)
     recorded = json.loads((REAL_WEIGHTS.parent / "provenance.json").read_text()).get("tiny_metrics")

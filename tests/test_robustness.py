@@ -22,11 +22,11 @@ from omegaconf import OmegaConf
 from semkp import io
 from semkp.cli import CONF_DIR
 from semkp.inference import load_model
-from semkp.predict import predict_path
+from semkp.inference.predict import predict_path
 from semkp.robustness import Record, cli_arguments, main, summarize
 from semkp.scan import CATTLE
-from semkp.tta import predict_views
-from semkp.uncertainty import auroc, keypoint_spread, low_confidence_threshold
+from semkp.inference.tta import predict_views
+from semkp.inference.uncertainty import auroc, keypoint_spread, low_confidence_threshold
 from tests.conftest import TINY_DATA, TINY_PN2
 from test_predict import make_tiny_checkpoint  # noqa: F401  (the shared session checkpoint)
 
@@ -243,7 +243,7 @@ def test_calibrate_stores_the_rule_s_threshold_and_predict_and_evaluate_use_it(t
                  log=lambda s: None)
     q = json.loads((tmp_path / "q" / "test_0000.json").read_text())
     assert (q["low_confidence_threshold"], q["low_confidence_source"]) == (0.3, "override")
-    from semkp.evaluate import evaluate
+    from semkp.inference.evaluate import evaluate
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         ecfg = compose("evaluate", overrides=[
             "synthetic@data.source.generator=tiny", f"data.source.cache_dir={tiny['cache']}",

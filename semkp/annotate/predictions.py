@@ -88,7 +88,7 @@ class ModelPredictions:
         return self._compute(name, path, key)
 
     def _compute(self, name: str, path: Path, key) -> dict:
-        from semkp.predict import predict_scan
+        from semkp.inference.predict import predict_scan
         with self._model:
             try:
                 p = predict_scan(self.predictor, path, method=self.method, radius=self.radius,

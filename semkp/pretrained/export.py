@@ -155,7 +155,7 @@ def bundle_bytes(ckpt_path: Path) -> tuple[bytes, dict]:
 def tiny_metrics(weights: Path, cache_dir: str | Path | None = None, log=print) -> dict:
     """The model's metrics on the tiny synthetic preset's test cohort (semkp.evaluate's
     numbers; the slow test reproduces them through `semkp.evaluate ckpt=pretrained`)."""
-    from semkp.evaluate import _scans_from_folder, evaluate_dataset
+    from semkp.inference.evaluate import _scans_from_folder, evaluate_dataset
     from semkp.inference import load_model
     from semkp.synthetic import ensure_synthetic, load_preset
     g = load_preset(TINY_PRESET)

@@ -70,7 +70,7 @@ def leg_errors_cm(predictor, scan, legs: np.ndarray) -> dict:
     """Per method, the (4,) leg-top errors (cm) and the (2,) hip/neck errors of one scan."""
     import torch
 
-    from semkp.keypoints import METHODS, extract_keypoints
+    from semkp.inference.keypoints import METHODS, extract_keypoints
     from semkp.inference import input_rows
     rows = input_rows(len(scan.points), scan.name, predictor.n_points, predictor.min_points)
     x = torch.from_numpy(np.ascontiguousarray(scan.points[rows], np.float32))[None]
@@ -90,7 +90,7 @@ def _rmse(errs: list[np.ndarray], idx) -> float:
 
 
 def run(ckpts: list[str], n: int, out: Path) -> dict:
-    from semkp.faults import add_strays, cut_below, leg_indices
+    from semkp.robustness.faults import add_strays, cut_below, leg_indices
     from semkp.inference import load_model
     from semkp.scan_stats import leg_top_height, KeypointRoles
     from semkp.scan import CATTLE

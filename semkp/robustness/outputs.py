@@ -20,8 +20,8 @@ import numpy as np
 
 from semkp import io
 from semkp.inference import Predictor, low_confidence_of
-from semkp.robustness_metrics import _f, goal_lines, summarize
-from semkp.robustness_run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults
+from semkp.robustness.metrics import _f, goal_lines, summarize
+from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults
 
 
 # ----------------------------------------------------------------------------- outputs

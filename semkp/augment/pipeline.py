@@ -46,9 +46,9 @@ from typing import Mapping
 import numpy as np
 
 # Re-exported: semkp.augment stays the one import for callers.
-from semkp.augment_params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
+from semkp.augment.params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
                                   sample_params)
-from semkp.augment_transforms import (_affine_rows, _linear, camera_affine, camera_rows,
+from semkp.augment.transforms import (_affine_rows, _linear, camera_affine, camera_rows,
                                       flip_matrix, rodrigues, scale_matrix,
                                       shear_forward_matrix, shear_side_matrix, target_update)
 from semkp.errors import SemkpError

@@ -19,8 +19,8 @@ import numpy as np
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.faults import Fault, FaultSettings, apply_fault, fault_list, fault_rng, settings_from_config
-from semkp.keypoints import METHODS
+from semkp.robustness.faults import Fault, FaultSettings, apply_fault, fault_list, fault_rng, settings_from_config
+from semkp.inference.keypoints import METHODS
 from semkp.inference import Predictor, input_rows
 from semkp.scan import Scan
 
@@ -118,7 +118,7 @@ def score_input(predictor: Predictor, scan: Scan, truth: np.ndarray, opt: Option
     the model's n_points, seeded by name) and score it against truth (m, 3) metres.
     Returns errors (m,) cm, confidence (m,), and with tta > 1 tta_errors, tta_confidence,
     spread (m,) cm. SemkpError if the scan is too small for the model."""
-    from semkp.tta import predict_views
+    from semkp.inference.tta import predict_views
     rows = input_rows(scan.n, name, predictor.n_points, predictor.min_points, opt.seed)
     pts = scan.points[rows]
     r = predict_views(predictor, pts, opt.tta, opt.tta_fraction, opt.tta_mirror, opt.seed,

@@ -14,8 +14,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from semkp.robustness_run import CLEAN, DEFAULT_PCK_CM, Record
-from semkp.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
+from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Record
+from semkp.inference.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
 
 # ----------------------------------------------------------------------------- numbers
 def _nan(v) -> float:

@@ -52,9 +52,9 @@ import numpy as np
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import METHODS
+from semkp.inference.keypoints import METHODS
 from semkp.scan import KeypointSchema
-from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+from semkp.inference.predictor import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
 
 SCAN_SUFFIXES = (".ply", ".npz")
@@ -207,7 +207,7 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
     With `full_cloud` a subsampled scan's heat is spread back to all its points
     (spread_heat); the keypoints and confidences are the model's on the points it saw
     either way. tta > 1: the averaged heat of tta views (semkp.tta.predict_views)."""
-    from semkp.tta import predict_views
+    from semkp.inference.tta import predict_views
     o = predict_options(**options)
     method, radius, seed = o["method"], float(o["radius"]), int(o["seed"])
     full_cloud, tta, tta_fraction, tta_mirror = (bool(o["full_cloud"]), int(o["tta"]),

@@ -15,11 +15,11 @@ import numpy as np
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.faults import FAULTS
+from semkp.robustness.faults import FAULTS
 from semkp.inference import Predictor
-from semkp.robustness_outputs import _json_safe
-from semkp.robustness_run import CLEAN, Options, run_faults
-from semkp.uncertainty import low_confidence_threshold
+from semkp.robustness.outputs import _json_safe
+from semkp.robustness.run import CLEAN, Options, run_faults
+from semkp.inference.uncertainty import low_confidence_threshold
 
 
 # ----------------------------------------------------------------------------- calibrate

@@ -22,8 +22,8 @@ from typing import Mapping
 
 import numpy as np
 
-from semkp.augment_params import check_config
-from semkp.fault_strays import add_strays, cut_mask
+from semkp.augment.params import check_config
+from semkp.augment.below_legs import add_strays, cut_mask
 from semkp.scan import CATTLE, KeypointSchema, Scan
 
 

@@ -16,7 +16,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from semkp.augment_transforms import flip_matrix, scale_matrix, shear_forward_matrix, shear_side_matrix
+from semkp.augment.transforms import flip_matrix, scale_matrix, shear_forward_matrix, shear_side_matrix
 from semkp.errors import SemkpError
 from semkp.scan import CATTLE, KeypointSchema
 

@@ -60,11 +60,11 @@ import numpy as np
 
 from semkp.errors import SemkpError
 # The edits themselves, re-exported here: semkp.faults stays the one import for callers.
-from semkp.fault_cameras import (AFFECTED_RADIUS, AFFECTED_SHARE, RECALIBRATION_SIGMAS,
+from semkp.robustness.camera_faults import (AFFECTED_RADIUS, AFFECTED_SHARE, RECALIBRATION_SIGMAS,
                                  affected_by, drop_cameras, keypoint_cameras, move_cameras,
                                  neighbourhood_counts, random_unit, read_residual,
                                  recalibration, registration_error)
-from semkp.fault_strays import (STRAY_CLUSTER_SHARE, STRAY_ELEVATION_DEG, STRAY_LENGTH,
+from semkp.augment.below_legs import (STRAY_CLUSTER_SHARE, STRAY_ELEVATION_DEG, STRAY_LENGTH,
                                 STRAY_POINTS_PER_TRAIL, STRAY_SEED_BAND, add_strays, cut_below,
                                 leg_indices)
 from semkp.scan import CATTLE, KeypointSchema, Scan

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
+from semkp.inference.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
 from semkp.scan import KeypointSchema
 
 #: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).

@@ -12,7 +12,7 @@ from typing import Sequence
 import torch
 from torchmetrics import Metric
 
-from semkp.keypoints import DEFAULT_RADIUS, argmax_keypoints, keypoint_errors_cm  # noqa: F401 (argmax_keypoints: re-exported)
+from semkp.inference.keypoints import DEFAULT_RADIUS, argmax_keypoints, keypoint_errors_cm  # noqa: F401 (argmax_keypoints: re-exported)
 
 
 class KeypointError(Metric):

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 if TYPE_CHECKING:
-    from semkp.augment_params import AugmentParams
+    from semkp.augment.params import AugmentParams
 
 
 # ----------------------------------------------------------------------------- matrices

@@ -50,11 +50,11 @@ from typing import Mapping, Sequence
 from semkp.errors import SemkpError
 from semkp.inference import Predictor, load_model
 # Re-exported: `from semkp.robustness import X` keeps working for every part.
-from semkp.robustness_calibration import calibrate_predictor, calibration_line, store_calibration
-from semkp.robustness_metrics import goal_lines, summarize
-from semkp.robustness_outputs import (checkpoint_label, evaluate_checkpoints, fault_figure,
+from semkp.robustness.calibration import calibrate_predictor, calibration_line, store_calibration
+from semkp.robustness.metrics import goal_lines, summarize
+from semkp.robustness.outputs import (checkpoint_label, evaluate_checkpoints, fault_figure,
                                       instances_csv, render, table)
-from semkp.robustness_run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults, score_input
+from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults, score_input
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -103,7 +103,7 @@ def run(cfg, log=print) -> dict:
     if cfg.get("out") not in (None, ""):
         out = Path(str(cfg.out)).expanduser()
     elif len(preds) == 1:
-        from semkp.evaluate import default_out_dir
+        from semkp.inference.evaluate import default_out_dir
         out = default_out_dir(preds[0].path).parent / "robustness"
     else:
         out = Path("logs") / "robustness" / time.strftime("%Y-%m-%d_%H-%M-%S")

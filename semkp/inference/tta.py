@@ -20,8 +20,8 @@ import zlib
 
 import numpy as np
 
-from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
-from semkp.uncertainty import keypoint_spread
+from semkp.inference.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index
+from semkp.inference.uncertainty import keypoint_spread
 
 #: Share of the points each extra view keeps.
 DEFAULT_FRACTION = 0.9

@@ -42,10 +42,10 @@ import torch
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints, keypoint_errors_cm
-from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+from semkp.inference.keypoints import DEFAULT_RADIUS, METHODS, confidence, extract_keypoints, keypoint_errors_cm
+from semkp.inference.predictor import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
-from semkp.uncertainty import BAD_ERROR_CM, auroc
+from semkp.inference.uncertainty import BAD_ERROR_CM, auroc
 
 DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
 

@@ -1,0 +1,29 @@
+"""Augmentation of training scans: the paper's augmentations, the target update and the
+cloud-end parts (strays, a cut below the legs).
+
+- `params`: what one augmentation is (`AugmentParams`, its matrix T), the aug config
+  (`PARTS`, `CLOUD_END`, `defaults`, `check_config`) and its draw (`sample_params`);
+- `transforms`: the vectorised pieces (Rodrigues rotations, the per-camera calibration
+  noise `camera_affine`, the target update);
+- `pipeline`: the targets (`compute_targets`) and applying them in order (`apply`,
+  `augment`: draw and apply);
+- `below_legs`: the edits of the region below the leg tops (`add_strays`, `cut_below`),
+  shared by the cloud-end augmentation and the robustness faults;
+- `cloud_end`: the cloud-end augmentation itself (`augment_cloud_end`).
+
+The parameters import nothing of the transforms; the transforms read the parameters.
+"""
+from semkp.augment.params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
+                                  sample_params)
+from semkp.augment.transforms import (camera_affine, camera_rows, flip_matrix, rodrigues,
+                                      scale_matrix, shear_forward_matrix, shear_side_matrix,
+                                      target_update)
+from semkp.augment.pipeline import apply, augment, compute_targets, target_config
+from semkp.augment.below_legs import add_strays, cut_below, cut_mask, leg_indices
+from semkp.augment.cloud_end import augment_cloud_end
+
+__all__ = ["CLOUD_END", "PARTS", "AugmentParams", "check_config", "defaults", "sample_params",
+           "camera_affine", "camera_rows", "flip_matrix", "rodrigues", "scale_matrix",
+           "shear_forward_matrix", "shear_side_matrix", "target_update", "apply", "augment",
+           "compute_targets", "target_config", "add_strays", "cut_below", "cut_mask",
+           "leg_indices", "augment_cloud_end"]
