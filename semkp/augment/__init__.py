@@ -1,7 +1,8 @@
 """Augmentation of training scans: the paper's augmentations, the target update and the
 cloud-end parts (strays, a cut below the legs).
 
-- `params`: what one augmentation is (`AugmentParams`, its matrix T), the aug config
+- `params`: what one augmentation is (`AugmentParams`, its matrix T and T's factors
+  `scale_matrix`, `flip_matrix`, `shear_side_matrix`, `shear_forward_matrix`), the aug config
   (`PARTS`, `CLOUD_END`, `defaults`, `check_config`) and its draw (`sample_params`);
 - `transforms`: the vectorised pieces (Rodrigues rotations, the per-camera calibration
   noise `camera_affine`, the target update);
@@ -14,10 +15,9 @@ cloud-end parts (strays, a cut below the legs).
 The parameters import nothing of the transforms; the transforms read the parameters.
 """
 from semkp.augment.params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
-                                  sample_params)
-from semkp.augment.transforms import (camera_affine, camera_rows, flip_matrix, rodrigues,
-                                      scale_matrix, shear_forward_matrix, shear_side_matrix,
-                                      target_update)
+                                  flip_matrix, sample_params, scale_matrix, shear_forward_matrix,
+                                  shear_side_matrix)
+from semkp.augment.transforms import camera_affine, camera_rows, rodrigues, target_update
 from semkp.augment.pipeline import apply, augment, compute_targets, target_config
 from semkp.augment.below_legs import add_strays, cut_below, cut_mask, leg_indices
 from semkp.augment.cloud_end import augment_cloud_end

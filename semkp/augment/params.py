@@ -16,13 +16,12 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from semkp.augment.transforms import flip_matrix, scale_matrix, shear_forward_matrix, shear_side_matrix
 from semkp.errors import SemkpError
 from semkp.scan import CATTLE, KeypointSchema
 
 #: Parts of an augmentation config, in the order their random numbers are drawn.
 PARTS = ("calibration", "dropout", "scale", "flip", "shear_sideway", "shear_forward")
-#: Parts that are not the paper's: where the cloud ends (semkp.augment_cloud_end). They
+#: Parts that are not the paper's: where the cloud ends (semkp.augment.cloud_end). They
 #: draw from their own random stream, so switching them on changes no other part's draw.
 CLOUD_END = ("strays", "cut")
 
@@ -48,6 +47,27 @@ def defaults() -> dict[str, dict]:
 # a scale <= 0 would be an unlabelled mirror, a shear angle near pi/2 an infinite h.
 _MIN_SCALE = 0.1           # 9 sigma below 1 for sigma 0.1
 _MAX_SHEAR_THETA = math.pi / 4  # 5 sigma for sigma pi/20
+
+
+# ----------------------------------------------------------------------------- matrices (the factors of T)
+def scale_matrix(s: Sequence[float]) -> np.ndarray:
+    """T_scale = diag(sx, sy, sz)."""
+    return np.diag(np.asarray(s, dtype=np.float64).reshape(3))
+
+
+def flip_matrix(flip: bool) -> np.ndarray:
+    """T_flip = diag(f, 1, 1), f = -1 when flipping (mirror x: right <-> left)."""
+    return np.diag([-1.0 if flip else 1.0, 1.0, 1.0])
+
+
+def shear_side_matrix(h: float) -> np.ndarray:
+    """T_shear_side: y' = y + h x."""
+    return np.array([[1.0, 0.0, 0.0], [h, 1.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def shear_forward_matrix(h: float) -> np.ndarray:
+    """T_shear_forward: y' = y + h z."""
+    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
 
 
 # ----------------------------------------------------------------------------- params

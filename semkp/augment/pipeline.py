@@ -35,8 +35,8 @@ then T), so annotated coordinates stay annotated coordinates.
 Everything is vectorised: per-camera rotations are one batched Rodrigues and a gather
 by camera row; there is no Python loop over points, keypoints or cameras.
 
-The parameters, their config and their draw are in `semkp.augment_params`, the
-per-transform pieces in `semkp.augment_transforms`; this module holds the targets,
+The parameters, their config and their draw are in `semkp.augment.params`, the
+per-transform pieces in `semkp.augment.transforms`; this module holds the targets,
 `apply` and `augment`, and re-exports the rest.
 """
 from __future__ import annotations
@@ -48,9 +48,7 @@ import numpy as np
 # Re-exported: semkp.augment stays the one import for callers.
 from semkp.augment.params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
                                   sample_params)
-from semkp.augment.transforms import (_affine_rows, _linear, camera_affine, camera_rows,
-                                      flip_matrix, rodrigues, scale_matrix,
-                                      shear_forward_matrix, shear_side_matrix, target_update)
+from semkp.augment.transforms import _affine_rows, _linear, camera_affine, camera_rows, target_update
 from semkp.errors import SemkpError
 from semkp.scan import CATTLE, KeypointSchema, Scan
 

@@ -1,42 +1,21 @@
 """The per-transform pieces of the paper's augmentations (semkp.augment), vectorised.
 
-This module holds the transforms `semkp.augment.apply` is made of: the 3x3 matrices of
-the geometric augmentation (`scale_matrix`, `flip_matrix`, `shear_side_matrix`,
-`shear_forward_matrix`), batched Rodrigues rotations (`rodrigues`), the per-camera
-calibration noise as an affine map (`camera_affine`) with its camera-row lookup
-(`camera_rows`), the float32 row-wise and single affine maps (`_affine_rows`, `_linear`)
-and the target update |T p - T k| - |p - k| (`target_update`). The speed notes above
-`semkp.augment.target_config` explain their float32, keypoint-major layout.
+This module holds the transforms `semkp.augment.apply` is made of: batched Rodrigues
+rotations (`rodrigues`), the per-camera calibration noise as an affine map
+(`camera_affine`) with its camera-row lookup (`camera_rows`), the float32 row-wise and
+single affine maps (`_affine_rows`, `_linear`) and the target update
+|T p - T k| - |p - k| (`target_update`). The 3x3 matrices of the geometric augmentation
+(T's factors) are in semkp.augment.params, with the parameters they are made of: this
+module reads the parameters, the parameters import nothing from here. The speed notes
+above `semkp.augment.pipeline.target_config` explain the float32, keypoint-major layout.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from semkp.augment.params import AugmentParams
-
-
-# ----------------------------------------------------------------------------- matrices
-def scale_matrix(s: Sequence[float]) -> np.ndarray:
-    """T_scale = diag(sx, sy, sz)."""
-    return np.diag(np.asarray(s, dtype=np.float64).reshape(3))
-
-
-def flip_matrix(flip: bool) -> np.ndarray:
-    """T_flip = diag(f, 1, 1), f = -1 when flipping (mirror x: right <-> left)."""
-    return np.diag([-1.0 if flip else 1.0, 1.0, 1.0])
-
-
-def shear_side_matrix(h: float) -> np.ndarray:
-    """T_shear_side: y' = y + h x."""
-    return np.array([[1.0, 0.0, 0.0], [h, 1.0, 0.0], [0.0, 0.0, 1.0]])
-
-
-def shear_forward_matrix(h: float) -> np.ndarray:
-    """T_shear_forward: y' = y + h z."""
-    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+from semkp.augment.params import AugmentParams
 
 
 def rodrigues(rotvecs: np.ndarray) -> np.ndarray:
