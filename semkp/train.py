@@ -131,6 +131,15 @@ def build_network(cfg: DictConfig, resuming: bool = False):
     return net, report, modules
 
 
+def after_training_steps(cfg: DictConfig) -> list:
+    """The experiment's post-training steps, in config order: each entry of the
+    `after_training` node (`{name: {_target_: module.function}}`, as callbacks are named;
+    null disables one) as a callable `step(cfg, trainer, datamodule) -> {metric: value}`.
+    Built before fitting, so a misspelt `_target_` fails before the epochs are spent."""
+    steps = cfg.get("after_training") or {}
+    return [instantiate(node, _partial_=True) for node in steps.values() if node is not None]
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     """Fit and test as configured; returns {metric name: value} (train/val/test)."""
     L.seed_everything(cfg.seed, workers=True)
@@ -150,6 +159,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     model = instantiate(cfg.model, _partial_=True)(net=net, meta=meta)
     model.freeze_parts(frozen)
     callbacks = instantiate_named(cfg.get("callbacks"))
+    after_training = after_training_steps(cfg)
     loggers = instantiate_named(cfg.get("logger"))
     status = "failed"
     try:
@@ -176,9 +186,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 best = None  # fast_dev_run saves no checkpoint: test the weights in memory
             trainer.test(model, datamodule=datamodule, ckpt_path=best)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
-        if cfg.get("robustness"):  # experiment=robustness: calibrate the flag, run the faults
-            from semkp.robustness import after_training
-            metrics.update(after_training(cfg, trainer, datamodule))
+        for step in after_training:  # the experiment's own steps (e.g. robustness's faults)
+            metrics.update(step(cfg, trainer, datamodule) or {})
         status = "success"
     finally:  # close the event files also when the run fails (a multirun goes on)
         for lg in loggers:

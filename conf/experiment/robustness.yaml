@@ -1,10 +1,10 @@
 # @package _global_
 # Issue 13: which augmentation buys robustness to which fault of the rig, and whether the
 # heat flags it. backbone x aug {none, dropout, calibration, all}; 8 jobs per seed. Each
-# job trains, tests, then (semkp.robustness.after_training) calibrates the best
-# checkpoint's low-confidence threshold on the validation scans under the faults (stored
-# in its meta) and runs every fault of conf/fault/default.yaml on the test cohort into
-# RUN/robustness/.
+# job trains, tests, then (its after_training step, semkp.robustness.after_training)
+# calibrates the best checkpoint's low-confidence threshold on the validation scans under
+# the faults (stored in its meta) and runs every fault of conf/fault/default.yaml on the
+# test cohort into RUN/robustness/.
 #   python -m semkp.train experiment=robustness preset=cpu_sweep     # reduced, 2-core CPU
 #   python -m semkp.report logs/robustness/multiruns/DATE_TIME        # tables
 # Cost beyond training (an estimate from predict's 0.10 / 0.15 s per 20000-point scan on
@@ -19,6 +19,11 @@ defaults:
 
 task_name: robustness
 tags: [robustness]
+
+# semkp.train calls every step named here after testing, as step(cfg, trainer, datamodule)
+after_training:
+  robustness:
+    _target_: semkp.robustness.after_training
 
 robustness:
   calibrate: true       # the threshold from validation scans under faults, into the checkpoint

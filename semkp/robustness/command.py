@@ -6,11 +6,11 @@ what the rig's faults do to trained models, and whether their heat flags it.
     python -m semkp.robustness calibrate ckpt=RUN/checkpoints/last.ckpt  # validation scans
 
 Every scan of the test cohort (the data config's `subset`, or the npz of `input=DIR`) is
-run clean and under every fault and severity of conf/fault/default.yaml (semkp.faults:
+run clean and under every fault and severity of conf/fault/default.yaml (semkp.robustness.faults:
 exact definitions there), seeded by (seed, fault, scan). Errors are Euclidean,
 in cm, against the clean scan's annotated keypoints. Per checkpoint, fault and severity:
   RMSE all            over every keypoint of every faulted input
-  RMSE affected       over the affected keypoints (semkp.faults), and "clean": the same
+  RMSE affected       over the affected keypoints (semkp.robustness.faults), and "clean": the same
                       (scan, keypoint) pairs without the fault
   PCK@r               share of all keypoints with error <= r (2, 5, 10 cm)
   heat affected       mean peak heat of the affected keypoints (and clean)
@@ -18,7 +18,7 @@ in cm, against the clean scan's annotated keypoints. Per checkpoint, fault and s
                       (peak heat < the checkpoint's threshold, see below)
   AUROC               of 1 - peak heat for "error > 10 cm" over all keypoints
                       (0.5: the heat says nothing, 1: it ranks every bad one first)
-With tta=K > 1 also the K-view answer (semkp.tta): its RMSE, the AUROC of its peak heat
+With tta=K > 1 also the K-view answer (semkp.inference.tta): its RMSE, the AUROC of its peak heat
 and of its spread.
 
 Written to `out` (default RUN/robustness for one checkpoint, logs/robustness/DATE_TIME
@@ -27,17 +27,19 @@ faulted input and keypoint) and fault_<name>.png (affected RMSE and peak heat ag
 severity, one line per checkpoint). Everything is computed before anything is written.
 
 `calibrate` chooses each checkpoint's low-confidence threshold on the VALIDATION scans
-under the same faults (semkp.uncertainty.low_confidence_threshold: the peak heat below
+under the same faults (semkp.inference.uncertainty.low_confidence_threshold: the peak heat below
 which 90 % of the keypoints with error > 10 cm fall, pooled over every input and
 keypoint) and stores it in the checkpoint (hyper_parameters.meta.low_confidence, with
 the details in meta.low_confidence_calibration), rewriting the file atomically.
-`semkp.predict` and `semkp.evaluate` then use it by default. Training with a
-`robustness` config (experiment=robustness) does both at its end (`after_training`).
+`semkp.inference.predict` and `semkp.inference.evaluate` then use it by default.
+Training with experiment=robustness does both at its end: the experiment names
+`after_training` as its post-training step (conf/experiment/robustness.yaml).
 
-The parts are in semkp.robustness_run (Options, running the faults over a cohort),
-semkp.robustness_metrics (the summary rows), semkp.robustness_outputs (tables, figures,
-the written folder) and semkp.robustness_calibration (the threshold); this module holds
-the CLI and `after_training`, and re-exports the parts' names.
+The parts are in semkp.robustness.run (Options, running the faults over a cohort),
+semkp.robustness.metrics (the summary rows), semkp.robustness.outputs (tables, figures,
+the written folder) and semkp.robustness.calibration (the threshold); this module holds
+the command (`main`, `cli_arguments`; `python -m semkp.robustness` runs it through
+semkp/robustness/__main__.py) and `after_training`.
 """
 from __future__ import annotations
 
@@ -49,12 +51,9 @@ from typing import Mapping, Sequence
 
 from semkp.errors import SemkpError
 from semkp.inference import Predictor, load_model
-# Re-exported: `from semkp.robustness import X` keeps working for every part.
 from semkp.robustness.calibration import calibrate_predictor, calibration_line, store_calibration
-from semkp.robustness.metrics import goal_lines, summarize
-from semkp.robustness.outputs import (checkpoint_label, evaluate_checkpoints, fault_figure,
-                                      instances_csv, render, table)
-from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults, score_input
+from semkp.robustness.outputs import checkpoint_label, evaluate_checkpoints
+from semkp.robustness.run import Options
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -251,8 +250,3 @@ def _same_step(a: Path, b: str | Path) -> bool:
     except Exception:
         return False
 
-
-if __name__ == "__main__":
-    from semkp.cli import hydra_entry
-    sys.argv = [sys.argv[0], *cli_arguments(sys.argv[1:])]
-    hydra_entry("robustness", main)
