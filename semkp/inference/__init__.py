@@ -8,10 +8,13 @@
 - `tta`: test-time augmentation, K views of one scan (`predict_views`);
 - `uncertainty`: is the heat a usable uncertainty (`auroc`, `low_confidence_threshold`,
   `keypoint_spread`);
-- `predict`: `python -m semkp.inference.predict`, scans -> keypoints (JSON, PNG);
+- `predict`: `python -m semkp.inference.predict`, scans -> keypoints (CSV, JSON, PLY, PNG);
 - `evaluate`: `python -m semkp.inference.evaluate`, a model on an annotated cohort.
 
-semkp.robustness and semkp.annotate build on this package; it imports neither.
+The two commands are imported from their modules (`from semkp.inference.predict import
+predict_path`), not from here: this file does not import them, so `python -m` runs each
+once, as __main__ only. semkp.robustness and semkp.annotate build on this package; it
+imports neither.
 """
 from semkp.inference.keypoints import (DEFAULT_RADIUS, METHODS, argmax_keypoints, confidence,
                                        extract_keypoints, keypoint_errors_cm, peak_index,
@@ -24,15 +27,10 @@ from semkp.inference.predictor import (DEFAULT_LOW_CONFIDENCE, DEFAULT_N_POINTS,
                                        resolve_device)
 from semkp.inference.metrics import KeypointError
 from semkp.inference.tta import predict_views
-from semkp.inference.predict import (PredictSummary, ScanPrediction, predict_options,
-                                     predict_path, predict_scan)
-from semkp.inference.evaluate import evaluate_dataset
 
 __all__ = ["DEFAULT_RADIUS", "METHODS", "argmax_keypoints", "confidence", "extract_keypoints",
            "keypoint_errors_cm", "peak_index", "refined_keypoints", "BAD_ERROR_CM",
            "FLAG_RECALL", "auroc", "keypoint_spread", "low_confidence_threshold",
            "DEFAULT_LOW_CONFIDENCE", "DEFAULT_N_POINTS", "Predictor", "input_rows", "load_model",
            "low_confidence_of", "model_line", "parse_low_confidence", "read_checkpoint",
-           "resolve_checkpoint", "resolve_device", "KeypointError", "predict_views",
-           "PredictSummary", "ScanPrediction", "predict_options", "predict_path", "predict_scan",
-           "evaluate_dataset"]
+           "resolve_checkpoint", "resolve_device", "KeypointError", "predict_views"]
