@@ -93,6 +93,33 @@ def test_export_writes_a_weights_only_bundle_and_its_provenance(tiny, bundle):
     assert not [p for p in bundle["weights"].parent.iterdir() if p.name.startswith(".")]
 
 
+def _absolute_paths(node) -> list[str]:
+    if isinstance(node, dict):
+        return [p for v in node.values() for p in _absolute_paths(v)]
+    if isinstance(node, list):
+        return [p for v in node for p in _absolute_paths(v)]
+    return [node] if isinstance(node, str) and Path(node).is_absolute() else []
+
+
+def test_provenance_records_no_absolute_path(bundle):
+    prov = json.loads(bundle["provenance"].read_text())
+    assert not _absolute_paths(prov)
+    run = bundle["run"]  # a temporary folder outside the repository: its name
+    assert prov["run"] == run.name
+    assert prov["config"]["paths"]["output_dir"] == run.name
+
+
+def test_portable_paths_are_relative_to_the_repository_else_the_run_else_home(tmp_path):
+    from semkp.pretrained.export import portable
+    repo, run = Path("/src/semkp"), Path("/src/semkp/logs/train/RUN")
+    assert portable({"run": str(run), "n": 3, "x": ["rel/dir", f"{run}/checkpoints"]}, repo, run) \
+        == {"run": "logs/train/RUN", "n": 3, "x": ["rel/dir", "logs/train/RUN/checkpoints"]}
+    elsewhere = Path("/scratch/runs/RUN")
+    assert portable(f"{elsewhere}/tensorboard", repo, elsewhere) == "RUN/tensorboard"
+    assert portable(str(Path.home() / ".cache" / "semkp"), repo, elsewhere) == "~/.cache/semkp"
+    assert portable("/etc/other/file.json", repo, elsewhere) == "file.json"
+
+
 def test_the_bundle_loads_as_the_checkpoint_it_came_from(tiny, bundle):
     a, b = load_model(bundle["weights"]), load_model(tiny["ckpt"])
     points = io.read_npz(_test_scan(tiny)).points
@@ -228,12 +255,13 @@ def test_the_real_bundled_model_is_its_provenances_file():
     assert REAL_WEIGHTS.stat().st_size <= pretrained.MAX_BYTES
     assert prov["data"]["digest"] and prov["test_metrics"]["test/kp_rmse"] > 0
     assert load_model(REAL_WEIGHTS).schema.m == len(prov["keypoints"])
+    assert not _absolute_paths(prov), "provenance.json names a machine's absolute path"
 
 
 @pytest.mark.slow
 @needs_real
 def test_the_real_bundled_model_reproduces_its_recorded_tiny_metrics(tmp_path, monkeypatch):
-    """`semkp.evaluate ckpt=pretrained` on the tiny preset's test cohort gives the
+    """`semkp.inference.evaluate ckpt=pretrained` on the tiny preset's test cohort gives the
     numbers recorded at export (within rounding)."""
     from semkp.inference.evaluate import evaluate
     from semkp.synthetic import load_preset

@@ -15,7 +15,8 @@ Writes to `out` (default: this package folder, semkp/pretrained/):
     model.pt          network weights (float32) and the checkpoint's meta, in the bundle
                       format of semkp/pretrained/__init__.py (weights_only-loadable)
     provenance.json   config, code, data-set digest, test metrics, source checkpoint, the
-                      file's sha256, and (tiny=true, the default) the bundled model's
+                      run folder (relative to the repository, never an absolute path:
+                      `portable`), the file's sha256, and (tiny=true, the default) the bundled model's
                       metrics on the tiny synthetic preset's test cohort, which a slow
                       test reproduces
 
@@ -41,6 +42,32 @@ from semkp.pretrained import FORMAT, FORMAT_VERSION, MAX_BYTES, PACKAGE_DIR
 
 #: The synthetic preset whose test cohort the export measures (small: seconds to make).
 TINY_PRESET = "tiny"
+#: The repository of this source tree (where `make pretrained` puts its runs, logs/).
+REPO = PACKAGE_DIR.parent.parent
+
+
+# ----------------------------------------------------------------------------- paths
+def portable(value, repo: Path = REPO, run_dir: Path | None = None):
+    """`value` (a provenance dict, list or string) with every absolute path made
+    machine-independent: relative to `repo` when inside it (`logs/train/RUN`), else
+    relative to the run folder's parent (`RUN/checkpoints`), else `~/...` under the home
+    folder, else the file name alone. provenance.json holds no absolute path."""
+    if isinstance(value, dict):
+        return {k: portable(v, repo, run_dir) for k, v in value.items()}
+    if isinstance(value, list):
+        return [portable(v, repo, run_dir) for v in value]
+    if not (isinstance(value, str) and value.startswith("/")):
+        return value
+    path = Path(value)
+    bases = [(Path(repo), ""), *([(Path(run_dir).parent, "")] if run_dir else []),
+             (Path.home(), "~/")]
+    for base, prefix in bases:
+        try:
+            return prefix + path.relative_to(base).as_posix()
+        except ValueError:
+            continue
+    return path.name
+
 
 
 # ----------------------------------------------------------------------------- the run
@@ -153,8 +180,8 @@ def bundle_bytes(ckpt_path: Path) -> tuple[bytes, dict]:
 
 
 def tiny_metrics(weights: Path, cache_dir: str | Path | None = None, log=print) -> dict:
-    """The model's metrics on the tiny synthetic preset's test cohort (semkp.evaluate's
-    numbers; the slow test reproduces them through `semkp.evaluate ckpt=pretrained`)."""
+    """The model's metrics on the tiny synthetic preset's test cohort (semkp.inference.evaluate's
+    numbers; the slow test reproduces them through `semkp.inference.evaluate ckpt=pretrained`)."""
     from semkp.inference.evaluate import _scans_from_folder, evaluate_dataset
     from semkp.inference import load_model
     from semkp.synthetic import ensure_synthetic, load_preset
@@ -208,6 +235,7 @@ def export(run_dir: str | Path, ckpt: str | Path | None = None, out_dir: str | P
             "tiny_metrics": tiny_metrics(tmp_w, cache_dir, log) if tiny else None,
             "config": config,
         }
+        prov = portable(prov, REPO, run_dir)  # run, config paths: no machine's absolute path
         tmp_p.write_text(json.dumps(prov, indent=1, default=str) + "\n")
     log(f"export: {weights_out} ({len(data) / 2**20:.2f} MiB, {prov['parameters']} parameters) "
         f"and provenance.json from {source}")
