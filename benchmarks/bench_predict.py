@@ -1,4 +1,4 @@
-"""Inference speed of `semkp.predict` (issue 7: one 20000-point scan on the 2-core CPU,
+"""Inference speed of `semkp.inference.predict` (issue 7: one 20000-point scan on the 2-core CPU,
 loading excluded, <= 1 s for either backbone).
 
 Times `Predictor.predict` (the call predict makes per scan: neighbourhood search,

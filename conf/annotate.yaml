@@ -9,11 +9,11 @@ defaults:
 
 root: null               # the folder with clouds/ (and annotations/, written here)
 ckpt: null               # a checkpoint of semkp.train, or `pretrained`: first drafts
-predictions: null        # without ckpt: semkp.predict's NAME.json; null: ROOT/predictions/
+predictions: null        # without ckpt: semkp.inference.predict's NAME.json; null: ROOT/predictions/
 host: 127.0.0.1          # 0.0.0.0 opens it to the network (no login: only on a network you trust)
 port: 8765               # 0: any free port
 device: cpu              # the model's: cpu | cuda | cuda:N | auto
-method: refined          # keypoint extraction of the model (as semkp.predict)
+method: refined          # keypoint extraction of the model (as semkp.inference.predict)
 radius: 0.03             # m, neighbourhood of `refined`
 low_confidence: null     # flag peak heat below; null: the checkpoint's calibrated value, else 0.6
 seed: 0                  # subsampling of scans larger than the model's input; preprocess's seed

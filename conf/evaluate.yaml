@@ -1,4 +1,4 @@
-# python -m semkp.evaluate ckpt=PATH [data=synthetic|folder data.source.root=ROOT] [subset=test]
+# python -m semkp.inference.evaluate ckpt=PATH [data=synthetic|folder data.source.root=ROOT] [subset=test]
 #                         [input=DIR (a folder of npz instead of data)] [method=refined]
 # The model, its keypoint schema and its target come from the checkpoint; keypoints,
 # target, split and aug below only resolve conf/data/*'s interpolations (aug is unused:

@@ -1,4 +1,4 @@
-# python -m semkp.predict [ckpt=PATH|pretrained] input=PATH [out=DIR] [device=cuda] [method=refined]
+# python -m semkp.inference.predict [ckpt=PATH|pretrained] input=PATH [out=DIR] [device=cuda] [method=refined]
 # Needs only the checkpoint: backbone, keypoint schema and n_points come from its meta.
 defaults:
   - override hydra/job_logging: disabled
@@ -18,7 +18,7 @@ seed: 0                 # subsampling of scans larger than the model's n_points 
 min_points: null        # refuse smaller scans; null: PointNet++'s first sampling level, else n_points/10
 png: true               # also write the three-view render
 full_cloud: true        # a subsampled scan's heat spread back to every input point (nearest seen point)
-tta: 1                  # views per scan: 1 the single pass; K > 1 averages the heat of K views (semkp.tta)
+tta: 1                  # views per scan: 1 the single pass; K > 1 averages the heat of K views (semkp.inference.tta)
 tta_fraction: 0.9       # share of the points each extra view keeps
 tta_mirror: true        # every second extra view mirrored in x (channels relabelled by the flip permutation)
 progress: true

@@ -11,7 +11,7 @@ defaults:
   - data: synthetic
   - split: full
   - aug: none
-  - fault: default          # the faults and their severities (semkp.faults)
+  - fault: default          # the faults and their severities (semkp.robustness.faults)
   - cameras: rig17          # which camera ids form each row (the row fault)
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
@@ -32,7 +32,7 @@ radius: 0.03            # m, neighbourhood of `refined`
 pck_cm: [2, 5, 10]
 seed: 0                 # the faults' draws, and the subsampling of larger scans (as predict)
 low_confidence: null    # flag threshold (peak heat); null: each checkpoint's calibrated one, else 0.6
-tta: 1                  # K > 1: also the K-view answer (semkp.tta): its RMSE, AUROC of its heat and spread
+tta: 1                  # K > 1: also the K-view answer (semkp.inference.tta): its RMSE, AUROC of its heat and spread
 tta_fraction: 0.9
 tta_mirror: true
 calibration:

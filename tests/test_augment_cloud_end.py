@@ -1,4 +1,4 @@
-"""semkp.augment_cloud_end: strays and a cut below the leg tops, on the box cow of
+"""semkp.augment.cloud_end: strays and a cut below the leg tops, on the box cow of
 test_faults (leg tops at z = -0.1, legs down to the floor at z = -1)."""
 from __future__ import annotations
 

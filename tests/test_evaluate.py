@@ -1,4 +1,4 @@
-"""semkp.evaluate: numbers by hand, then the whole command on the session's tiny checkpoint."""
+"""semkp.inference.evaluate: numbers by hand, then the whole command on the session's tiny checkpoint."""
 from __future__ import annotations
 
 import json

@@ -1,4 +1,4 @@
-"""semkp.faults on hand-made scans with known camera ids: exact answers."""
+"""semkp.robustness.faults on hand-made scans with known camera ids: exact answers."""
 from __future__ import annotations
 
 import json

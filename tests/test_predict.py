@@ -1,4 +1,4 @@
-"""semkp.predict and semkp.keypoints on a tiny checkpoint trained in this session."""
+"""semkp.inference.predict and semkp.inference.keypoints on a tiny checkpoint trained in this session."""
 from __future__ import annotations
 
 import functools

@@ -1,4 +1,4 @@
-"""semkp.uncertainty, semkp.tta and semkp.robustness: numbers by hand, then the commands on
+"""semkp.inference.uncertainty, semkp.inference.tta and semkp.robustness: numbers by hand, then the commands on
 the session's tiny checkpoints (test_predict.make_tiny_checkpoint: best and last of one
 2-epoch run are the two checkpoints)."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-# Test-time faults of the rig and their severities (semkp.faults; exact definitions in
+# Test-time faults of the rig and their severities (semkp.robustness.faults; exact definitions in
 # its docstring). Used by `python -m semkp.robustness` and by training with a
 # robustness config (experiment=robustness). Every draw is seeded by (seed, fault,
 # scan name): the severities of a fault share it (the same camera kicked harder).
@@ -13,8 +13,8 @@ row:
 recalibrated:
   scales: [1.0]               # multiples of the sigmas below
   rotation_sigma: 0.0042      # rad per rotation-vector component; with translation_sigma: p95 ~7 mm between cameras
-  translation_sigma: 0.00125  # m per axis (derivation: semkp.faults.RECALIBRATION_SIGMAS)
-  residual: null              # a measured per-camera residual (JSON, semkp.faults.read_residual) instead of the sigmas
+  translation_sigma: 0.00125  # m per axis (derivation: semkp.robustness.faults.RECALIBRATION_SIGMAS)
+  residual: null              # a measured per-camera residual (JSON, semkp.robustness.faults.read_residual) instead of the sigmas
 strays:
   fractions: [0.002, 0.004, 0.01]   # points added below and beside the body, share of the scan's points
 cut:

@@ -5,5 +5,5 @@ keypoint_names: ${keypoints.names}
 image_every_n_epochs: 5     # TensorBoard picture of predicted vs target heat
 log_cloud: true             # ... and the cloud coloured by predicted heat (MESHES tab)
 pck_cm: [5.0, 10.0]
-refine_radius: 0.03          # metres: test/refined/* uses semkp.keypoints' refined extraction (as evaluate)
+refine_radius: 0.03          # metres: test/refined/* uses semkp.inference.keypoints' refined extraction (as evaluate)
 scheduler_interval: epoch   # the LR schedule steps per epoch (optim T_max: epochs) or per step (T_max: steps)

@@ -1,11 +1,14 @@
-"""The edits of the rig's faults (semkp.faults) below the leg tops: strays and cut.
+"""The edits of the region below the leg tops: strays and a cut.
 
-This module holds the two faults that change the region under the body rather than a
+This module holds the two edits that change the region under the body rather than a
 camera: `add_strays` (trails of flying pixels and a far-side glimpse appended below and
-beside the body, with its STRAY_* constants) and `cut_below` (every point below the leg
-tops minus a depth removed), and `leg_indices`, the leg-top keypoints both are measured
-from (and that are their affected keypoints). The exact definitions are in semkp.faults'
-docstring.
+beside the body, with its STRAY_* constants) and `cut_below` / `cut_mask` (every point
+below the leg tops minus a depth removed), and `leg_indices`, the leg-top keypoints both
+are measured from. Training's cloud-end augmentation (semkp.augment.cloud_end) draws them
+at random; the robustness faults `strays` and `cut` (semkp.robustness.faults, whose
+docstring has their exact definitions; the leg tops are their affected keypoints) apply
+them at fixed severities. They live here, below both, so that augmentation never imports
+the robustness package.
 """
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ on clouds that always end at the same place can learn to read a leg top off the 
 lower edge, and then follows a stray down (measured: a leg top 40 cm low). Two parts of
 the aug config, applied after the paper's augmentations and their target update:
 
-- `strays`: semkp.fault_strays.add_strays with a share drawn uniformly in
+- `strays`: semkp.augment.below_legs.add_strays with a share drawn uniformly in
   [0, max_share] of the scan's points; the added points lie off the animal, so their
   target heat is 0 for every keypoint.
 - `cut`: with probability `prob`, every point below (mean leg-top height - depth) is

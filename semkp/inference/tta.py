@@ -10,7 +10,7 @@ The answer is the averaged heat: each point's heat averaged over the views that 
 (view 0 sees all), and the keypoints and confidences extracted from it as for one pass.
 The second uncertainty is the spread: each view's own keypoints (extracted on its own
 points, mapped back to the original frame and labels) scatter around their mean by a
-root mean square distance (`semkp.uncertainty.keypoint_spread`).
+root mean square distance (`semkp.inference.uncertainty.keypoint_spread`).
 
 K = 1 returns the single pass itself (`Predictor.predict`), bit for bit.
 """

@@ -1,7 +1,7 @@
 """The model bundled with semkp: keypoints on scans without training.
 
 A PointNet++ trained on the default synthetic data set (`make pretrained`), shipped in
-this folder so that `python -m semkp.predict input=SCAN.ply` works on a fresh install:
+this folder so that `python -m semkp.inference.predict input=SCAN.ply` works on a fresh install:
 
     model.pt          the network weights and what inference needs (the "bundle" format)
     provenance.json   where they came from: the run's config, code commit, data-set

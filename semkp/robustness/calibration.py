@@ -1,7 +1,7 @@
 """The `calibrate` mode of `python -m semkp.robustness`: the low-confidence threshold.
 
 This module holds the calibration of a checkpoint's low-confidence threshold:
-`calibrate_predictor` applies the threshold rule (semkp.uncertainty.
+`calibrate_predictor` applies the threshold rule (semkp.inference.uncertainty.
 low_confidence_threshold) to every keypoint of every clean and faulted input of a set of
 scans, `store_calibration` writes the result into the checkpoint's meta atomically, and
 `calibration_line` describes it in one line.
@@ -25,7 +25,7 @@ from semkp.inference.uncertainty import low_confidence_threshold
 # ----------------------------------------------------------------------------- calibrate
 def calibrate_predictor(predictor: Predictor, scan_paths: Sequence[Path], opt: Options,
                         what: str = "validation scans", log=print) -> dict:
-    """The threshold rule (semkp.uncertainty.low_confidence_threshold) on every keypoint
+    """The threshold rule (semkp.inference.uncertainty.low_confidence_threshold) on every keypoint
     of every input (clean and faulted) of `scan_paths`; returns its dict plus what it
     was measured on (plain values, for the checkpoint's meta)."""
     (records,), _ = run_faults([predictor], scan_paths, opt, log)

@@ -1,4 +1,4 @@
-"""The camera-level edits of the rig's faults (semkp.faults) and the affected-keypoint rule.
+"""The camera-level edits of the rig's faults (semkp.robustness.faults) and the affected-keypoint rule.
 
 This module holds what the camera faults (drop_random, drop_keypoint, kick, row,
 recalibrated) do to one scan: dropping cameras (`drop_cameras`), moving them rigidly
@@ -7,7 +7,7 @@ counts near each keypoint (`neighbourhood_counts`) behind `keypoint_cameras` and
 affected rule `affected_by` (AFFECTED_RADIUS, AFFECTED_SHARE), a random direction for
 `kick` (`random_unit`), and recalibration: the per-camera draws (`recalibration`,
 RECALIBRATION_SIGMAS), a measured residual (`read_residual`) and the registration error
-they cause (`registration_error`). The exact definitions are in semkp.faults' docstring.
+they cause (`registration_error`). The exact definitions are in semkp.robustness.faults' docstring.
 """
 from __future__ import annotations
 

@@ -46,8 +46,9 @@ share them, so its curve against severity is paired.
 Everything per point is vectorised; the loops are over faults, severities and cameras.
 
 This module holds the fault specs, their config and `apply_fault`; the edits are in
-`semkp.fault_cameras` (camera faults, the affected rule) and `semkp.fault_strays` (strays,
-cut), and are re-exported here.
+`semkp.robustness.camera_faults` (camera faults, the affected rule) and
+`semkp.augment.below_legs` (strays, cut: shared with training's cloud-end augmentation),
+and are re-exported here.
 """
 from __future__ import annotations
 
@@ -59,7 +60,7 @@ from typing import Mapping
 import numpy as np
 
 from semkp.errors import SemkpError
-# The edits themselves, re-exported here: semkp.faults stays the one import for callers.
+# The edits themselves, re-exported here: semkp.robustness.faults stays the one import for callers.
 from semkp.robustness.camera_faults import (AFFECTED_RADIUS, AFFECTED_SHARE, RECALIBRATION_SIGMAS,
                                  affected_by, drop_cameras, keypoint_cameras, move_cameras,
                                  neighbourhood_counts, random_unit, read_residual,

@@ -1,7 +1,7 @@
 """The numbers of `python -m semkp.robustness`: one summary row per fault and severity.
 
 This module holds what is computed from the scored inputs (`Record`s of
-semkp.robustness_run): `summarize` gives, per (fault, severity), the RMSE of all and of
+semkp.robustness.run): `summarize` gives, per (fault, severity), the RMSE of all and of
 the affected keypoints (and of the same keypoints clean), PCK, mean peak heat, the share
 flagged below the low-confidence threshold and the AUROC of 1 - peak heat for large
 errors (and the TTA numbers); `goal_lines` checks the occluded keypoints against the

@@ -58,7 +58,7 @@ def render(results: Sequence[dict], opt: Options, source: str, n_scans: int) -> 
            "one; recalibrated: all; strays and cut: the leg tops); *(clean)*: the same keypoints "
            "of the same scans without the fault. *Flagged*: peak heat below the checkpoint's "
            f"low-confidence threshold. *AUROC*: of 1 - peak heat for \"error > {opt.error_cm:g} "
-           "cm\" over all keypoints (0.5: chance). Definitions: `semkp/faults.py`.", ""]
+           "cm\" over all keypoints (0.5: chance). Definitions: `semkp/robustness/faults.py`.", ""]
     for res in results:
         out += [f"## {res['label']}", "",
                 f"`{res['checkpoint']}`; low-confidence threshold {res['threshold']:.3f} "

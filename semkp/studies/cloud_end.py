@@ -12,9 +12,9 @@ collection of the default generator (the first --scans scans) under:
   5 cm higher or 5 cm lower (the real cause: camera placement; `rig.lower_z`), so the
   cloud ends about 5 cm higher or lower on the legs;
 - cuts: every point more than 0, 2.5 or 5 cm below the leg tops removed
-  (semkp.faults.cut_below);
+  (semkp.robustness.faults.cut_below);
 - strays added below and beside the body like a real scan's (0.2, 0.4, 1 % of the
-  points; semkp.faults.add_strays).
+  points; semkp.robustness.faults.add_strays).
 
 Writes DIR/README.md (the table) and DIR/cloud_end.json. Errors are against the
 annotated keypoints; RMSE over the four leg tops of every scan, in cm.
