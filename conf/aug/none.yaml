@@ -28,9 +28,9 @@ shear_forward:          # y' = y + tan(theta) z, theta ~ N(0, theta_sigma)
 # below the leg tops, with a few stray points further down (docs/RIG.md); these teach a
 # model not to read a leg top off the cloud's lower edge. Their own random stream: off,
 # every other part draws as before. aug=all_cloud_end switches both on over aug=all.
-# Measured once (experiments/RESULTS.md): no gain over aug=all at these settings.
+# Measured once (experiments/HISTORY.md, "Strays and cut as a training augmentation"): no gain over aug=all at these settings.
 strays:                 # flying-pixel trails and a far-side glimpse added below the body
-  enabled: false        # (semkp.fault_strays.add_strays); their target heat is 0
+  enabled: false        # (semkp.augment.below_legs.add_strays); their target heat is 0
   max_share: 0.01       # share of the scan's points added, uniform in [0, max_share]
 cut:                    # every point below (mean leg-top height - depth) removed
   enabled: false        # (keypoint points always kept)
