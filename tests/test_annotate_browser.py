@@ -9,7 +9,7 @@ page. A 20000-point synthetic scan measures the load time (reported, not asserte
 `make test-ui` runs it (marker `ui`, not part of `make test`). It needs /usr/bin/chromium
 (Debian's `chromium`) and the `ui` extra (playwright, which never downloads a browser
 here: it launches that executable). SEMKP_SCREENSHOT=docs/annotate.png also writes the
-README's screenshot there.
+docs/annotate.md's screenshot there.
 """
 from __future__ import annotations
 
@@ -248,7 +248,7 @@ def test_annotate_a_scan_in_chromium(page_on, capsys):
         modes.append(page.evaluate("window.annotate.colour"))
     assert modes == ["height", "heat", "camera"]
 
-    # the README's picture: the big scan, its annotation, the list with confidences
+    # docs/annotate.md's picture: the big scan, its annotation, the list with confidences
     page.uncheck("#show-predicted")
     page.keyboard.press("2")
     assert page.evaluate("window.annotate.chosen") == 1
