@@ -19,7 +19,7 @@ from torch import nn
 from torchmetrics import MeanMetric, MinMetric
 
 from semkp.errors import SemkpError
-from semkp.metrics import KeypointError
+from semkp.inference.metrics import KeypointError
 
 
 def rng_states() -> dict:
@@ -73,7 +73,7 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
-                 refine_radius: float, shape_decoder: bool = True, meta: dict | None = None):
+                 refine_radius: float, shape_decoder: bool, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -89,8 +89,8 @@ class KeypointModule(L.LightningModule):
         m = len(self.names)
         self.train_loss, self.val_loss, self.test_loss = MeanMetric(), MeanMetric(), MeanMetric()
         self.val_kp = KeypointError(m, pck_cm)
-        # the test cohort is scored by both extractions, as semkp.evaluate scores it:
-        # test/kp_rmse (argmax, the paper's) and test/refined/kp_rmse (semkp.keypoints)
+        # the test cohort is scored by both extractions, as semkp.inference.evaluate scores it:
+        # test/kp_rmse (argmax, the paper's) and test/refined/kp_rmse (semkp.inference.keypoints)
         self.test_kp = KeypointError(m, pck_cm)
         self.test_kp_refined = KeypointError(m, pck_cm, method="refined", radius=refine_radius)
         # test/shape/*: semkp.shape's decoder, fitted when testing starts (_prepare_decoder)
@@ -216,7 +216,6 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.get("shape_decoder", True) or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
-        from semkp.errors import SemkpError
         from semkp.shape.fit import fit_decoder
         try:
             decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),

@@ -1,4 +1,4 @@
-"""semkp.augment_cloud_end: strays and a cut below the leg tops, on the box cow of
+"""semkp.augment.cloud_end: strays and a cut below the leg tops, on the box cow of
 test_faults (leg tops at z = -0.1, legs down to the floor at z = -1)."""
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from semkp import augment as A
-from semkp.augment_cloud_end import augment_cloud_end
+from semkp.augment.cloud_end import augment_cloud_end
 from semkp.errors import SemkpError
 from tests.test_faults import cow
 

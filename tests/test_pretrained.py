@@ -93,6 +93,33 @@ def test_export_writes_a_weights_only_bundle_and_its_provenance(tiny, bundle):
     assert not [p for p in bundle["weights"].parent.iterdir() if p.name.startswith(".")]
 
 
+def _absolute_paths(node) -> list[str]:
+    if isinstance(node, dict):
+        return [p for v in node.values() for p in _absolute_paths(v)]
+    if isinstance(node, list):
+        return [p for v in node for p in _absolute_paths(v)]
+    return [node] if isinstance(node, str) and Path(node).is_absolute() else []
+
+
+def test_provenance_records_no_absolute_path(bundle):
+    prov = json.loads(bundle["provenance"].read_text())
+    assert not _absolute_paths(prov)
+    run = bundle["run"]  # a temporary folder outside the repository: its name
+    assert prov["run"] == run.name
+    assert prov["config"]["paths"]["output_dir"] == run.name
+
+
+def test_portable_paths_are_relative_to_the_repository_else_the_run_else_home(tmp_path):
+    from semkp.pretrained.export import portable
+    repo, run = Path("/src/semkp"), Path("/src/semkp/logs/train/RUN")
+    assert portable({"run": str(run), "n": 3, "x": ["rel/dir", f"{run}/checkpoints"]}, repo, run) \
+        == {"run": "logs/train/RUN", "n": 3, "x": ["rel/dir", "logs/train/RUN/checkpoints"]}
+    elsewhere = Path("/scratch/runs/RUN")
+    assert portable(f"{elsewhere}/tensorboard", repo, elsewhere) == "RUN/tensorboard"
+    assert portable(str(Path.home() / ".cache" / "semkp"), repo, elsewhere) == "~/.cache/semkp"
+    assert portable("/etc/other/file.json", repo, elsewhere) == "file.json"
+
+
 def test_the_bundle_loads_as_the_checkpoint_it_came_from(tiny, bundle):
     a, b = load_model(bundle["weights"]), load_model(tiny["ckpt"])
     points = io.read_npz(_test_scan(tiny)).points
@@ -126,7 +153,7 @@ def test_export_refuses_bad_runs_in_one_line_and_writes_nothing(bundle, tmp_path
 
 # ----------------------------------------------------------------------------- `pretrained`
 def test_predict_without_ckpt_uses_the_bundled_model_and_says_so(tiny, bundled, tmp_path, capsys):
-    from semkp.predict import main
+    from semkp.inference.predict import main
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("predict", overrides=["progress=false", f"input={_test_scan(tiny)}",
                                             f"out={tmp_path / 'o'}", "png=false"])
@@ -143,7 +170,7 @@ def test_predict_without_ckpt_uses_the_bundled_model_and_says_so(tiny, bundled, 
 def test_evaluate_annotate_and_init_from_accept_the_name_pretrained(tiny, bundled, tmp_path,
                                                                    monkeypatch):
     from semkp.annotate.predictions import resolve_checkpoint
-    from semkp.evaluate import default_out_dir, evaluate
+    from semkp.inference.evaluate import default_out_dir, evaluate
     assert resolve_checkpoint("pretrained") == bundled["weights"]
     monkeypatch.chdir(tmp_path)
     assert default_out_dir(bundled["weights"]) == tmp_path / "evaluation_pretrained"
@@ -160,7 +187,7 @@ def test_evaluate_annotate_and_init_from_accept_the_name_pretrained(tiny, bundle
 
 
 def test_no_bundled_file_is_one_clear_line(tiny, tmp_path, monkeypatch, capsys):
-    from semkp.predict import main
+    from semkp.inference.predict import main
     missing = tmp_path / "pkg" / "model.pt"
     monkeypatch.setattr(pretrained, "WEIGHTS", missing)
     with pytest.raises(SemkpError) as e:
@@ -228,14 +255,15 @@ def test_the_real_bundled_model_is_its_provenances_file():
     assert REAL_WEIGHTS.stat().st_size <= pretrained.MAX_BYTES
     assert prov["data"]["digest"] and prov["test_metrics"]["test/kp_rmse"] > 0
     assert load_model(REAL_WEIGHTS).schema.m == len(prov["keypoints"])
+    assert not _absolute_paths(prov), "provenance.json names a machine's absolute path"
 
 
 @pytest.mark.slow
 @needs_real
 def test_the_real_bundled_model_reproduces_its_recorded_tiny_metrics(tmp_path, monkeypatch):
-    """`semkp.evaluate ckpt=pretrained` on the tiny preset's test cohort gives the
+    """`semkp.inference.evaluate ckpt=pretrained` on the tiny preset's test cohort gives the
     numbers recorded at export (within rounding)."""
-    from semkp.evaluate import evaluate
+    from semkp.inference.evaluate import evaluate
     from semkp.synthetic import load_preset
     monkeypatch.setattr(pretrained, "WEIGHTS", REAL_WEIGHTS)
     recorded = json.loads((REAL_WEIGHTS.parent / "provenance.json").read_text()).get("tiny_metrics")

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from semkp.errors import SemkpError
-from semkp.keypoints import extract_keypoints, resolve_method
-from semkp.metrics import KeypointError
+from semkp.inference.keypoints import extract_keypoints, resolve_method
+from semkp.inference.metrics import KeypointError
 from semkp.scan import CATTLE
 from semkp.shape import DecoderSettings, ShapeDecoder, ShapeModel, decode_scan
 from semkp.shape.decode import Candidates, search
@@ -237,7 +237,7 @@ def test_annotation_folder_skips_bad_files_with_a_line(tmp_path):
 # ----------------------------------------------------------------------------- checkpoints
 def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     from semkp.inference import load_model, read_checkpoint
-    from semkp.predict import predict_path
+    from semkp.inference.predict import predict_path
     fit = read_checkpoint(tiny_ckpt["ckpt"])["hyper_parameters"]["meta"]["shape_decoder_fit"]
     assert fit["n_val_scans"] >= 1 and len(fit["val_rmse_cm"]) == 1 + 5 * 4  # w=0 once, 5 x 4
     assert "test/shape/kp_rmse" in tiny_ckpt["metrics"]

@@ -1,7 +1,7 @@
 """`python -m semkp.annotate root=ROOT [ckpt=PATH|pretrained] [port=8765]`: the command.
 
 Builds the ScanFolder (folder.py) from conf/annotate.yaml, with a model's predictions
-(ckpt=) or semkp.predict's files (ROOT/predictions/ when it exists) and, with
+(ckpt=) or semkp.inference.predict's files (ROOT/predictions/ when it exists) and, with
 preprocess=true, background preprocessing of saved scans (jobs.py); then serves the
 page (server.py) on host:port until Ctrl-C. Bad input is one line "error: ..." and
 exit status 1.

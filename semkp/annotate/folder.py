@@ -333,7 +333,7 @@ class ScanFolder:
         path = self.ply_path(name)
         if self.predictions is None:
             raise NotFound("no predictions: start annotate with ckpt=PATH (or run "
-                           "semkp.predict on ROOT first)", path)
+                           "semkp.inference.predict on ROOT first)", path)
         cloud = self.cloud(name, arrays=False)
         if cloud.error:
             raise SemkpError(cloud.error)

@@ -1,9 +1,9 @@
-"""Where the app's first-draft keypoints come from: a model, or semkp.predict's files.
+"""Where the app's first-draft keypoints come from: a model, or semkp.inference.predict's files.
 
     ModelPredictions   a checkpoint (ckpt=PATH, or ckpt=pretrained: resolve_checkpoint);
                        predicts every listed scan in a background thread, least recently
                        listed last, and any scan the page opens at once
-    FilePredictions    the NAME.json files `python -m semkp.predict` wrote (keypoints and
+    FilePredictions    the NAME.json files `python -m semkp.inference.predict` wrote (keypoints and
                        confidences, no heat), by default ROOT/predictions/
 
 Both answer `status(name, key)` (for the list: None when there is no prediction, else
@@ -116,7 +116,7 @@ class ModelPredictions:
         return self._compute(name, path, key)
 
     def _compute(self, name: str, path: Path, key) -> dict:
-        from semkp.predict import predict_scan
+        from semkp.inference.predict import predict_scan
         with self._model:
             try:
                 p = predict_scan(self.predictor, path, method=self.method, radius=self.radius,
@@ -158,7 +158,7 @@ class ModelPredictions:
 
 
 class FilePredictions:
-    """The NAME.json files of `python -m semkp.predict` in `folder` (no heat; plausibility
+    """The NAME.json files of `python -m semkp.inference.predict` in `folder` (no heat; plausibility
     and placed where predict wrote them, i.e. from a checkpoint with a shape model)."""
 
     def __init__(self, folder: str | Path, schema: KeypointSchema):
@@ -201,7 +201,7 @@ class FilePredictions:
         except SemkpError as e:
             r["error"] = str(e)
         except (OSError, ValueError, KeyError, TypeError) as e:
-            r["error"] = str(SemkpError(f"not a semkp.predict JSON ({type(e).__name__}: {e})",
+            r["error"] = str(SemkpError(f"not a semkp.inference.predict JSON ({type(e).__name__}: {e})",
                                         path))
         with self._lock:
             self._cache[name] = (key, r)

@@ -12,9 +12,9 @@ collection of the default generator (the first --scans scans) under:
   5 cm higher or 5 cm lower (the real cause: camera placement; `rig.lower_z`), so the
   cloud ends about 5 cm higher or lower on the legs;
 - cuts: every point more than 0, 2.5 or 5 cm below the leg tops removed
-  (semkp.faults.cut_below);
+  (semkp.robustness.faults.cut_below);
 - strays added below and beside the body like a real scan's (0.2, 0.4, 1 % of the
-  points; semkp.faults.add_strays).
+  points; semkp.robustness.faults.add_strays).
 
 Writes DIR/README.md (the table) and DIR/cloud_end.json. Errors are against the
 annotated keypoints; RMSE over the four leg tops of every scan, in cm.
@@ -70,7 +70,7 @@ def leg_errors_cm(predictor, scan, legs: np.ndarray) -> dict:
     """Per method, the (4,) leg-top errors (cm) and the (2,) hip/neck errors of one scan."""
     import torch
 
-    from semkp.keypoints import extract_keypoints
+    from semkp.inference.keypoints import extract_keypoints
     from semkp.inference import input_rows
     rows = input_rows(len(scan.points), scan.name, predictor.n_points, predictor.min_points)
     x = torch.from_numpy(np.ascontiguousarray(scan.points[rows], np.float32))[None]
@@ -90,7 +90,7 @@ def _rmse(errs: list[np.ndarray], idx) -> float:
 
 
 def run(ckpts: list[str], n: int, out: Path) -> dict:
-    from semkp.faults import add_strays, cut_below, leg_indices
+    from semkp.robustness.faults import add_strays, cut_below, leg_indices
     from semkp.inference import load_model
     from semkp.scan_stats import leg_top_height, KeypointRoles
     from semkp.scan import CATTLE

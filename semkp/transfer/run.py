@@ -51,11 +51,11 @@ def ensure_collections(factors: Sequence[Factor], preset: str, n: int, cache_dir
 
 
 def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.03) -> dict:
-    """Every scan of `folder` through the model as semkp.evaluate scores it ->
+    """Every scan of `folder` through the model as semkp.inference.evaluate scores it ->
     {errors: {method: (S, m) cm}, confidence (S, m), plausibility (S,) or None, placed
     (S, m) or None, scans [names]}."""
     from semkp.data import ScanDataset, find_scans
-    from semkp.evaluate import methods_of, scan_metrics
+    from semkp.inference.evaluate import methods_of, scan_metrics
     from semkp.inference import input_rows
     files = find_scans(folder)
     ds = ScanDataset(files, target=predictor.meta.get("target") or {}, schema=predictor.schema)
@@ -85,8 +85,8 @@ def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.0
 
 def summarize(scores: dict, names: Sequence[str]) -> dict:
     """One collection's numbers per method: rmse_cm, per_keypoint_cm {name: cm},
-    far_share (keypoints > FAR_CM off), and scan_flags (semkp.evaluate.scan_flags)."""
-    from semkp.evaluate import scan_flags
+    far_share (keypoints > FAR_CM off), and scan_flags (semkp.inference.evaluate.scan_flags)."""
+    from semkp.inference.evaluate import scan_flags
     out = {}
     for method, e in scores["errors"].items():
         out[method] = {
@@ -184,10 +184,10 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
 
 
 def union_flags(raw_all: dict, factors: Sequence[Factor]) -> dict:
-    """Per checkpoint, the scan flags (semkp.evaluate.scan_flags) pooled over every
+    """Per checkpoint, the scan flags (semkp.inference.evaluate.scan_flags) pooled over every
     out-of-distribution collection (all but the reference), with the scans' RMSE by
     the default extraction (shape where there is one, else refined)."""
-    from semkp.evaluate import scan_flags
+    from semkp.inference.evaluate import scan_flags
     out = {}
     for label, raw in raw_all.items():
         ood = [raw[f.name] for f in factors if f.name != REFERENCE]

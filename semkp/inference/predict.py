@@ -1,4 +1,4 @@
-"""`python -m semkp.predict [ckpt=PATH] input=PATH [out=DIR]`: keypoints for new scans.
+"""`python -m semkp.inference.predict [ckpt=PATH] input=PATH [out=DIR]`: keypoints for new scans.
 
 Without `ckpt=` (or with `ckpt=pretrained`) it uses the model bundled with semkp
 (semkp.pretrained: a PointNet++ trained on the default synthetic data) and says so.
@@ -57,9 +57,9 @@ import numpy as np
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import METHOD_CHOICES
+from semkp.inference.keypoints import METHOD_CHOICES
 from semkp.scan import KeypointSchema
-from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+from semkp.inference.predictor import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
 
 SCAN_SUFFIXES = (".ply", ".npz")
@@ -218,7 +218,7 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
     With `full_cloud` a subsampled scan's heat is spread back to all its points
     (spread_heat); the keypoints and confidences are the model's on the points it saw
     either way. tta > 1: the averaged heat of tta views (semkp.tta.predict_views)."""
-    from semkp.tta import predict_views
+    from semkp.inference.tta import predict_views
     o = predict_options(**options)
     method, radius, seed = o["method"], float(o["radius"]), int(o["seed"])
     full_cloud, tta, tta_fraction, tta_mirror = (bool(o["full_cloud"]), int(o["tta"]),

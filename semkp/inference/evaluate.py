@@ -1,10 +1,10 @@
-"""`python -m semkp.evaluate ckpt=PATH [data=synthetic|folder ...] [input=DIR]`: how good
+"""`python -m semkp.inference.evaluate ckpt=PATH [data=synthetic|folder ...] [input=DIR]`: how good
 is a trained model, and does its confidence say when it is wrong.
 
 Scans: the DataModule's `subset` (test by default: the test cohort of conf/data/*,
 built with the checkpoint's keypoint schema and target), or every npz of `input=DIR`
 (DIR/preprocessed_data/*.npz or DIR/*.npz). Each scan goes through the model as in
-`semkp.predict` (subsampled to the model's n_points if larger). Manual keypoints are
+`semkp.inference.predict` (subsampled to the model's n_points if larger). Manual keypoints are
 the scan's keypoint vertices, as in training's `test/kp_rmse`.
 
 Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
@@ -46,10 +46,10 @@ import torch
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, METHOD_CHOICES, METHODS, confidence, extract_keypoints
-from semkp.inference import (Predictor, input_rows, load_model, low_confidence_of, model_line,
+from semkp.inference.keypoints import DEFAULT_RADIUS, METHOD_CHOICES, METHODS, confidence, extract_keypoints
+from semkp.inference.predictor import (Predictor, input_rows, load_model, low_confidence_of, model_line,
                              parse_low_confidence)
-from semkp.uncertainty import BAD_ERROR_CM, auroc
+from semkp.inference.uncertainty import BAD_ERROR_CM, auroc
 
 DEFAULT_PCK_CM = (2.0, 5.0, 10.0)
 #: A scan whose keypoint RMSE exceeds this (cm) is one a reviewer must see (scan_flags).

@@ -11,7 +11,7 @@ Three extractions:
     smooth over several centimetres while the spacing is ~7 mm, and one noisy point can
     win the argmax). The mean of points on a curved surface lies slightly inside it.
 
-Measured (semkp.evaluate; PointNet++ width 0.5 trained 60 epochs on 43 synthetic scans of
+Measured (semkp.inference.evaluate; PointNet++ width 0.5 trained 60 epochs on 43 synthetic scans of
 4096 points, no augmentation, 6.1 cm test RMSE): refined at 3 cm gives RMSE 5.99 vs
 6.10 cm on the 16 test scans (96 keypoints; 44 better, 32 worse; Wilcoxon p = 0.045)
 and 6.24 vs 6.40 cm on the 5 validation scans; 2 cm: 6.06 / 6.26; 5 cm: 5.97 / 6.02.
@@ -114,7 +114,7 @@ def keypoint_errors_cm(heat: torch.Tensor, points: torch.Tensor, keypoints: torc
                        decoder=None) -> torch.Tensor:
     """The one keypoint error of semkp: heat (B, n, m), points (B, n, 3) m, annotated
     keypoints (B, m, 3) m -> (B, m) float64 centimetres, |extracted - annotated| with the
-    keypoints extracted by `method`. Training's test metrics (semkp.metrics.KeypointError)
-    and semkp.evaluate both call it, so they agree on the same checkpoint and scans."""
+    keypoints extracted by `method`. Training's test metrics (semkp.inference.metrics.KeypointError)
+    and semkp.inference.evaluate both call it, so they agree on the same checkpoint and scans."""
     kp = extract_keypoints(heat.float(), points.float(), method, radius, decoder)
     return (kp.float() - keypoints.float()).norm(dim=-1).double() * 100.0

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index, resolve_method
+from semkp.inference.keypoints import DEFAULT_RADIUS, confidence, extract_keypoints, peak_index, resolve_method
 from semkp.scan import KeypointSchema
 
 #: Points per scan assumed when a checkpoint's meta does not say (preprocess's default).
@@ -144,7 +144,7 @@ class Predictor:
 
     def method_of(self, method: str) -> str:
         """A `method=` value -> the extraction used (`auto`: shape if this checkpoint
-        carries a shape model, else refined; semkp.keypoints.resolve_method)."""
+        carries a shape model, else refined; semkp.inference.keypoints.resolve_method)."""
         return resolve_method(method, self.decoder)
 
     @torch.inference_mode()

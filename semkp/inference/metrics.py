@@ -1,9 +1,9 @@
 """Keypoint metrics as torchmetrics objects, so they reduce correctly under DDP.
 
 The predicted keypoint j of a scan is extracted from channel j of the heat by a method
-of semkp.keypoints: `argmax` (the paper, Sec. III-B: the point of highest heat) or
-`refined`. Errors are semkp.keypoints.keypoint_errors_cm: Euclidean distances to the
-annotated keypoint, in centimetres, the same numbers semkp.evaluate reports.
+of semkp.inference.keypoints: `argmax` (the paper, Sec. III-B: the point of highest heat) or
+`refined`. Errors are semkp.inference.keypoints.keypoint_errors_cm: Euclidean distances to the
+annotated keypoint, in centimetres, the same numbers semkp.inference.evaluate reports.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from typing import Sequence
 import torch
 from torchmetrics import Metric
 
-from semkp.keypoints import DEFAULT_RADIUS, argmax_keypoints, keypoint_errors_cm  # noqa: F401 (argmax_keypoints: re-exported)
+from semkp.inference.keypoints import DEFAULT_RADIUS, argmax_keypoints, keypoint_errors_cm  # noqa: F401 (argmax_keypoints: re-exported)
 
 
 class KeypointError(Metric):

@@ -1,7 +1,7 @@
 """The numbers of `python -m semkp.robustness`: one summary row per fault and severity.
 
 This module holds what is computed from the scored inputs (`Record`s of
-semkp.robustness_run): `summarize` gives, per (fault, severity), the RMSE of all and of
+semkp.robustness.run): `summarize` gives, per (fault, severity), the RMSE of all and of
 the affected keypoints (and of the same keypoints clean), PCK, mean peak heat, the share
 flagged below the low-confidence threshold and the AUROC of 1 - peak heat for large
 errors (and the TTA numbers); `goal_lines` checks the occluded keypoints against the
@@ -14,8 +14,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from semkp.robustness_run import CLEAN, DEFAULT_PCK_CM, Record
-from semkp.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
+from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Record
+from semkp.inference.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
 
 # ----------------------------------------------------------------------------- numbers
 def _nan(v) -> float:
