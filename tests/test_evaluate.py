@@ -75,7 +75,8 @@ def test_evaluate_matches_training_test_metrics_and_writes_its_outputs(tiny, tmp
     for name in CATTLE.names:
         assert math.isclose(res["per_keypoint"][name]["rmse_cm"], m[f"test/kp_rmse/{name}"],
                             rel_tol=1e-4)
-    assert set(res["extraction"]) == {"argmax", "refined"}
+    # the tiny checkpoint carries a shape decoder (training fits one): all three are measured
+    assert set(res["extraction"]) == {"argmax", "refined", "shape"}
     # one evaluation path: training's test scores both extractions as evaluate does
     for method, prefix in (("argmax", "test"), ("refined", "test/refined")):
         assert math.isclose(res["extraction"][method]["rmse_cm"], m[f"{prefix}/kp_rmse"], rel_tol=1e-4)

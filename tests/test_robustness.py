@@ -157,6 +157,12 @@ class _KnowsLeftFromRight:
         return {"heat": heat, "keypoints": p[peak].astype(np.float32),
                 "confidence": heat.max(0), "peak": peak}
 
+    def keypoints_of(self, heat, points, method="refined", radius=0.03):
+        """The averaged views' keypoints (semkp.inference.Predictor.keypoints_of): argmax."""
+        peak = heat[0].argmax(0)
+        return {"keypoints": points[0][peak].numpy(), "method": "argmax",
+                "plausibility": None, "placed": np.zeros(heat.shape[-1], bool)}
+
 
 def test_tta_mirrored_views_are_relabelled_by_the_flip_permutation():
     rng = np.random.default_rng(0)

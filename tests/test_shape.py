@@ -175,16 +175,16 @@ def test_branch_and_bound_finds_the_exact_minimum(model, seed):
     np.testing.assert_allclose(got.keypoints, X, atol=1e-9)
 
 
-def test_choose_settings_takes_the_strongest_setting_that_costs_validation_nothing():
+def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     scans = [cloud_with_heat(seed=s)[:2] + (COW,) for s in range(3)]
     model, settings, report = choose_settings(herd(), PERM, scans, weights=(0.0, 0.3, 1.0, 3.0),
                                               missing_heats=(1e-3, 0.05))
     rmse = report["val_rmse_cm"]
     assert rmse["w=0,missing=0.001"] > rmse["w=1,missing=0.001"]  # alone, every scan takes the decoy
     best = min(rmse.values())
-    strongest = max((float(k.split(",")[0][2:]), float(k.split("=")[2])) for k, r in rmse.items()
-                    if r <= best * 1.01)
-    assert (settings.weight, settings.missing_heat) == strongest
+    weakest = min((float(k.split(",")[0][2:]), float(k.split("=")[2])) for k, r in rmse.items()
+                  if r <= best * 1.01)
+    assert (settings.weight, settings.missing_heat) == weakest and settings.weight > 0
     # the floor is the network's own error (here the refined decoy: ~30 cm on 1 of 6
     # keypoints) over the herd's size, clipped
     assert model.floor == report["floor"] and 0.01 <= model.floor <= 0.08

@@ -106,8 +106,11 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     # one of the t hottest is itself among them, so the test within them is exact.
     # topk sorts, so "hotter" is "earlier in the list": a strictly lower triangle.
     r2 = float(s.nms_radius) ** 2
-    pj = pos.transpose(0, 1)                                               # (m, t, 3)
-    near = torch.cdist(pj, pj).square() < r2                               # (m, t, t)
+    pj = pos.transpose(0, 1).contiguous()                                  # (m, t, 3)
+    sq = pj.square().sum(-1)                                               # (m, t)
+    # squared distances by one batched product (torch.cdist is ~10x slower here)
+    near = torch.baddbmm(sq.unsqueeze(2) + sq.unsqueeze(1), pj, pj.transpose(1, 2),
+                         alpha=-2.0) < r2                                  # (m, t, t)
     earlier = torch.ones(t, t, dtype=torch.bool).tril(-1)
     is_mode = ~(near & earlier).any(-1)                                    # (m, t)
     floor = vals[0] * float(s.min_relative_heat)                           # (m,)
@@ -129,11 +132,12 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     centre = p[flat]                                                       # (mK, 3)
     # |p|^2 - 2 p.c + |c|^2 by one matrix product: in float32 its error (~1e-7 m^2) moves
     # the 3 cm ball's edge by micrometres, and it is ~10x faster than differences
-    d2 = (p.square().sum(1, keepdim=True) - 2.0 * p @ centre.T
-          + centre.square().sum(1).unsqueeze(0))                           # (n, mK)
-    w = h[:, chan] * (d2 <= float(s.radius) ** 2)
-    tot = w.sum(0)
-    mean = (w.T @ p) / tot.clamp_min(1e-12).unsqueeze(-1)
+    d2 = (centre.square().sum(1, keepdim=True) - 2.0 * centre @ p.T
+          + p.square().sum(1).unsqueeze(0))                                # (mK, n)
+    # rows of the transposed heat: a contiguous gather (columns of h are strided)
+    w = h.T.contiguous()[chan] * (d2 <= float(s.radius) ** 2)             # (mK, n)
+    tot = w.sum(1)
+    mean = (w @ p) / tot.clamp_min(1e-12).unsqueeze(-1)
     refined = torch.where((tot > 0).unsqueeze(-1), mean, centre).reshape(m, -1, 3)
     positions, index, unary = [], [], []
     for j in range(m):

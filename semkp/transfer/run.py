@@ -172,7 +172,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         for fname, d in per.items():
             for method, s in d.items():
                 s["ratio"] = s["rmse_cm"] / ref[method]["rmse_cm"]
-        results["checkpoints"].append({"label": label, "checkpoint": str(predictor.path),
+        results["checkpoints"].append({"label": label, "checkpoint": _shown_path(predictor.path),
                                        "backbone": predictor.meta["backbone"].get("_target_"),
                                        "has_shape_model": predictor.decoder is not None,
                                        "shape_decoder_fit": predictor.meta.get("shape_decoder_fit")})
@@ -181,6 +181,20 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     results["union_flags"] = union_flags(raw_all, chosen)
     write_report(results, out)
     return results
+
+
+def _shown_path(path: Path) -> str:
+    """A checkpoint's path as the report shows it: `pretrained` for the bundled model,
+    relative to the working folder when inside it, else its run folder and file name (no
+    machine's absolute path in a committed report)."""
+    from semkp import pretrained
+    if pretrained.is_bundled(path):
+        return "pretrained"
+    path = Path(path).resolve()
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(Path(*path.parts[-3:]))
 
 
 def union_flags(raw_all: dict, factors: Sequence[Factor]) -> dict:

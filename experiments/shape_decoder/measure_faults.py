@@ -1,0 +1,64 @@
+"""The shape decoder against `refined` under the rig's faults (issue 27, item 5).
+
+One checkpoint, its scans clean and under drop_keypoint, row, strays and cut (conf/fault/),
+scored twice from the same heat: with the checkpoint's shape decoder (method shape) and
+without it (refined). The network runs once per input (a one-entry cache), so the two
+differ only in the decoding. Writes OUT/faults_LABEL.json: semkp.robustness's per
+(fault, severity) rows for each method.
+
+    python experiments/shape_decoder/measure_faults.py CKPT LABEL [LIMIT]
+"""
+import copy
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+from semkp.cli import CONF_DIR
+from semkp.data import datamodule_for_checkpoint
+from semkp.inference import load_model
+from semkp.robustness.metrics import summarize
+from semkp.robustness.run import Options, run_faults
+
+
+class OnceNet(torch.nn.Module):
+    """The network with a one-entry cache keyed by its input's bytes."""
+
+    def __init__(self, net):
+        super().__init__()
+        self.net, self.key, self.out = net, None, None
+
+    def forward(self, x, nbrs=None):
+        key = hashlib.sha1(x.detach().cpu().numpy().tobytes()).hexdigest()
+        if key != self.key:
+            self.key, self.out = key, self.net(x, nbrs)
+        return self.out
+
+
+def main(ckpt, label, limit=40):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("robustness", overrides=["faults='drop_keypoint,row,strays,cut'",
+                                               f"limit={limit}", "progress=false"])
+    shape = load_model(ckpt)
+    assert shape.decoder is not None, "the checkpoint has no shape decoder"
+    shape.net = OnceNet(shape.net)
+    refined = copy.copy(shape)
+    refined.decoder = None          # method auto -> refined, the same (cached) network
+    opt = Options.from_config(cfg, shape.schema)
+    dm = datamodule_for_checkpoint(cfg.data, shape.meta)
+    records, _ = run_faults([shape, refined], dm.files["test"], opt, log=lambda s: None)
+    out = {m: summarize(r, 0.6) for m, r in zip(("shape", "refined"), records)}
+    path = Path(__file__).parent / f"faults_{label}.json"
+    path.write_text(json.dumps(out, indent=1, default=float) + "\n")
+    for m, rows in out.items():
+        for r in rows:
+            ratio = r["rmse_affected_cm"] / r["rmse_affected_clean_cm"] if r["affected"] else float("nan")
+            print(f"{m:8s} {r['fault']:14s} {str(r['severity']):10s} all {r['rmse_all_cm']:.2f} "
+                  f"affected {r['rmse_affected_cm']:.2f} (clean {r['rmse_affected_clean_cm']:.2f}, x{ratio:.2f})")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 40)

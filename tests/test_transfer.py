@@ -1,0 +1,97 @@
+"""semkp.transfer: each factor's generator edit, the posture centres it relies on, and the
+whole benchmark on the tiny preset with the session's tiny checkpoint."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from semkp.errors import SemkpError
+from semkp.synthetic.config import load_preset, parse_config
+from semkp.synthetic.params import sample_animal
+from semkp.transfer.collections import BY_NAME, FACTORS, REFERENCE, collection_config, pick
+from semkp.transfer.run import main, parse_args, run
+
+
+@pytest.fixture(scope="module")
+def base():
+    return load_preset("default").to_dict()
+
+
+def _config(name, base, n=3):
+    return collection_config(BY_NAME[name], base, lambda p: load_preset(p).to_dict(), n)
+
+
+def test_each_factor_moves_its_own_part_of_the_config_only(base):
+    for f in FACTORS:
+        g = _config(f.name, base)
+        parse_config(g)  # every collection is a valid generator config
+        assert g["cohorts"] == {"test": 3}
+        if f.preset:
+            continue
+        changed = {(s, k) for s in g if isinstance(g[s], dict) and s != "cohorts"
+                   for k in g[s] if g[s][k] != base[s].get(k)}
+        assert (not changed) == (f.name == REFERENCE), (f.name, changed)
+    hip = _config("hip_height_up", base)["animal"]["hip_height"]
+    np.testing.assert_allclose(hip, np.array(base["animal"]["hip_height"]) * 1.1)
+    lo, hi = _config("crop_more", base)["rig"]["box_y"]
+    assert (lo, hi) == pytest.approx((base["rig"]["box_y"][0] - 0.15, base["rig"]["box_y"][1] + 0.15))
+    assert _config("lower_rows_down", base)["rig"]["lower_z"] == pytest.approx(base["rig"]["lower_z"] - 0.05)
+    assert _config("noise_x2", base)["sensor"]["subpixel"] == pytest.approx(2 * base["sensor"]["subpixel"])
+
+
+def test_posture_centres_shift_the_draws_and_leave_the_default_digest(base):
+    g = parse_config(_config("head_raised", base))
+    pitches = [sample_animal(np.random.default_rng(i), g.animal, g.posture).neck_pitch for i in range(50)]
+    assert min(pitches) >= 30.0 - 1e-9 and max(pitches) <= 40.0 + 1e-9
+    # the same draws as the default, shifted: the generator stays paired animal by animal
+    d = parse_config(base)
+    a = sample_animal(np.random.default_rng(7), d.animal, d.posture)
+    b = sample_animal(np.random.default_rng(7), d.animal, parse_config(_config("yaw_10", base)).posture)
+    assert b.hip_height == a.hip_height
+    # a centre at 0 is not in the digest: configs without centres keep their caches
+    assert "yaw_center" not in d.to_dict()["posture"]
+    assert parse_config({**base, "posture": {**base["posture"], "yaw_center": 0.0}}).digest() == d.digest()
+    assert parse_config({**base, "posture": {**base["posture"], "yaw_center": 5.0}}).digest() != d.digest()
+
+
+def test_bad_arguments_get_one_line():
+    with pytest.raises(SemkpError, match="unknown factor nope"):
+        pick("hip_height_up,nope")
+    assert [f.name for f in pick("far_side")] == [REFERENCE, "far_side"]
+    with pytest.raises(SemkpError, match="not key=value"):
+        parse_args(["ckpt"])
+    with pytest.raises(SemkpError, match="unknown argument colour"):
+        parse_args(["colour=red"])
+    assert parse_args(["ckpt=a", "ckpt=b", "scans=3"]) == {"ckpt": ["a", "b"], "label": [], "scans": "3"}
+    assert main(["scans=3"]) == 1  # no checkpoint: one line, exit 1
+
+
+def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
+    res = run([str(tiny_ckpt["ckpt"])], ["tiny"], "hip_height_up,far_side", n=2, preset="tiny",
+              out=tmp_path, cache_dir=tiny_ckpt["cache"], log=lambda s: None)
+    per = res["scores"]["tiny"]
+    assert list(per) == [REFERENCE, "hip_height_up", "far_side"]
+    assert set(per[REFERENCE]) == {"argmax", "refined", "shape"}  # the tiny model has a decoder
+    for method, s in per[REFERENCE].items():
+        assert s["ratio"] == pytest.approx(1.0)
+        assert 0.0 <= s["far_share"] <= 1.0 and len(s["per_keypoint_cm"]) == 6
+    for f in ("transfer.json", "transfer.md", "transfer.png", "raw/tiny.npz"):
+        assert (tmp_path / f).is_file()
+    assert json.loads((tmp_path / "transfer.json").read_text())["scans_per_collection"] == 2
+    md = (tmp_path / "transfer.md").read_text()
+    assert "| far_side |" in md and "shape RMSE cm" in md
+    # a second run reads the scores back instead of scoring again
+    again = run([str(tiny_ckpt["ckpt"])], ["tiny"], "hip_height_up,far_side", n=2, preset="tiny",
+                out=tmp_path, cache_dir=tiny_ckpt["cache"], log=lambda s: None)
+    assert json.dumps(again["scores"], default=float) == json.dumps(res["scores"], default=float)
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory):
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_predict import make_tiny_checkpoint
+    return make_tiny_checkpoint(tmp_path_factory)
