@@ -182,9 +182,11 @@ def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     rmse = report["val_rmse_cm"]
     assert rmse["w=0,missing=0.001"] > rmse["w=1,missing=0.001"]  # alone, every scan takes the decoy
     best = min(rmse.values())
-    weakest = min((float(k.split(",")[0][2:]), float(k.split("=")[2])) for k, r in rmse.items()
-                  if r <= best * 1.01)
-    assert (settings.weight, settings.missing_heat) == weakest and settings.weight > 0
+    ok = [(float(k.split(",")[0][2:]), float(k.split("=")[2])) for k, r in rmse.items()
+          if r <= best * 1.01]
+    w = min(w for w, _ in ok)
+    assert (settings.weight, settings.missing_heat) == (w, max(m for v, m in ok if v == w))
+    assert settings.weight > 0
     # the floor is the network's own error (here the refined decoy: ~30 cm on 1 of 6
     # keypoints) over the herd's size, clipped
     assert model.floor == report["floor"] and 0.01 <= model.floor <= 0.08

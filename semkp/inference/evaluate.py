@@ -102,6 +102,16 @@ def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.nda
     return out
 
 
+def scan_flags_line(flags: dict, where: str = "") -> str:
+    """scan_flags' numbers in one sentence of a report (`where`: e.g. " over the ...")."""
+    f = lambda v: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}"
+    line = (f"Scans with RMSE > {flags['limit_cm']:g} cm{where}: {flags['n_bad']} of "
+            f"{flags['n_scans']}; AUROC as their flag: lowest peak heat {f(flags['auroc_peak_heat'])}")
+    if "auroc_plausibility" in flags:
+        line += f", shape-model plausibility (d2) {f(flags['auroc_plausibility'])}"
+    return line + "."
+
+
 def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """(rho, p-value) of scipy.stats.spearmanr; (nan, nan) when undefined (constant or
     fewer than 3 values)."""
@@ -178,13 +188,8 @@ def markdown(summary: dict, extraction: dict, method: str, pck_cm: Sequence[floa
                 f"{u.get('low_confidence_source', 'given')}): {f(u['flagged_share'], 3)} of the "
                 f"keypoints flagged; of those with error > {BAD_ERROR_CM:g} cm, "
                 f"{f(u['bad_flagged_share'], 3)} flagged."]
-    flags = summary.get("scan_flags")
-    if flags:
-        line_ = (f"Scans with RMSE > {flags['limit_cm']:g} cm: {flags['n_bad']} of {flags['n_scans']}; "
-                 f"AUROC of the lowest peak heat as their flag {f(flags['auroc_peak_heat'], 3)}")
-        if "auroc_plausibility" in flags:
-            line_ += f", of the shape model's plausibility (d2) {f(flags['auroc_plausibility'], 3)}"
-        out += ["", line_ + "."]
+    if summary.get("scan_flags"):
+        out += ["", scan_flags_line(summary["scan_flags"])]
     out.append("")
     return "\n".join(out)
 

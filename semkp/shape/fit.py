@@ -5,8 +5,9 @@
   skipping unreadable files with one line each;
 - `choose_settings(configurations, perm, scans)`: the shape model's floor (the network's
   own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
-  weakest pair whose validation RMSE is within TOLERANCE of the best one: the shape term
-  only as strong as the validation scans ask for).
+  smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
+  term only as strong as the validation scans ask for; at it, the cheapest placement
+  within TOLERANCE).
   Never a test set.
 - `fit_decoder(...)`: both, for a network and a data module (training's last step, and
   `python -m semkp.shape` for an existing checkpoint).
@@ -29,7 +30,8 @@ from semkp.shape.model import ShapeModel
 WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
-#: The weakest setting within this share of the best validation RMSE is chosen.
+#: The weakest weight (and at it the cheapest placement) within this share of the best
+#: validation RMSE is chosen.
 TOLERANCE = 0.01
 #: The floor (the shape model's isotropic sd, in the mean shape's unit) from the network's
 #: own error on the validation scans, clipped to this range.
@@ -79,8 +81,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     the refined keypoints on these scans over the herd's size (a keypoint off by the
     network's usual error costs no more than the herd's spread says), clipped to
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
-    weakest (smallest weight, then the dearest placement) whose validation RMSE is
-    within `tolerance` of the best. Returns (ShapeModel, DecoderSettings, report)."""
+    weakest weight whose validation RMSE is within `tolerance` of the best, with the
+    cheapest placement that stays within it. Returns (ShapeModel, DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth = [], []
     for heat, points, keypoints in scans:
@@ -102,10 +104,13 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
             pred = np.stack([search(c, model, s).keypoints for c in cands])
             table[(float(w), float(mh))] = rmse_cm(pred, truth)
     best = min(table.values())
-    # the weakest: the smallest weight, then the dearest placement, that validation
-    # cannot tell from the best (a stronger prior than validation asks for pulls unusual
-    # animals towards the training herd: head_lowered's neck 5 -> 23 cm at weight 0.3)
-    chosen = min(((w, mh) for (w, mh), r in table.items() if r <= best * (1.0 + tolerance)))
+    # the smallest weight validation cannot tell from the best (a stronger prior than
+    # validation asks for pulls unusual animals towards the training herd: head_lowered's
+    # neck 5 -> 23 cm at weight 0.3); at it, the cheapest placement validation allows
+    # (complete scans seldom place; a keypoint whose cameras are missing is placed)
+    ok = [(w, mh) for (w, mh), r in table.items() if r <= best * (1.0 + tolerance)]
+    w_min = min(w for w, _ in ok)
+    chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},

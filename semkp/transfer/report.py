@@ -23,6 +23,7 @@ def _f(v, d=2) -> str:
 
 
 def markdown(res: dict) -> str:
+    from semkp.inference.evaluate import scan_flags_line
     factors = res["factors"]
     out = ["# Transfer benchmark", "",
            f"{len(factors)} test collections of {res['scans_per_collection']} scans each, every one "
@@ -59,12 +60,8 @@ def markdown(res: dict) -> str:
             out.append(f"| {f['name']} | " + " | ".join(_f(pk[n], 1) for n in names) + " |")
         flags = res.get("union_flags", {}).get(label)
         if flags:
-            line = (f"Scans with RMSE > {flags['limit_cm']:g} cm (by `{flags['method']}`) over the "
-                    f"out-of-distribution collections: {flags['n_bad']} of {flags['n_scans']}; AUROC "
-                    f"as their flag: lowest peak heat {_f(flags['auroc_peak_heat'], 3)}")
-            if "auroc_plausibility" in flags:
-                line += f", shape-model plausibility {_f(flags['auroc_plausibility'], 3)}"
-            out += ["", line + "."]
+            out += ["", scan_flags_line(flags, f" (by `{flags['method']}`) over the "
+                                               "out-of-distribution collections")]
     out.append("")
     return "\n".join(out)
 
