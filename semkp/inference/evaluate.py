@@ -89,6 +89,18 @@ def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
     return out
 
 
+def item_metrics(predictor: Predictor, item: dict, rows: np.ndarray, radius: float = DEFAULT_RADIUS) -> dict:
+    """scan_metrics of one dataset item (semkp.data.ScanDataset) on its input rows `rows`
+    (input_rows), the network run as predict runs it. The transfer benchmark scores its
+    collections through this too."""
+    dev = predictor.device
+    pts = torch.from_numpy(item["points"][rows]).to(dev)
+    with torch.inference_mode():
+        heat = predictor.net(pts[None], None)[0]
+    return scan_metrics(heat, pts, torch.from_numpy(item["target"][rows]).to(dev),
+                        torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder)
+
+
 def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.ndarray | None,
                limit_cm: float = BAD_SCAN_CM) -> dict:
     """How well a per-scan score flags scans with RMSE > limit_cm: AUROC of the shape
@@ -274,11 +286,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
             failed.append(str(e))
             log(f"FAILED {e if e.path else f'{path}: {e}'}")
             continue
-        pts = torch.from_numpy(item["points"][sel]).to(dev)
-        with torch.inference_mode():
-            heat = predictor.net(pts[None], None)[0]
-        r = scan_metrics(heat, pts, torch.from_numpy(item["target"][sel]).to(dev),
-                         torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder)
+        r = item_metrics(predictor, item, sel, radius)
         r["name"], r["index"] = item["name"], i
         rows.append(r)
     if not rows:

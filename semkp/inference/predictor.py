@@ -101,16 +101,25 @@ def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
     return ckpt
 
 
-def update_checkpoint_meta(path: str | Path, updates: dict) -> None:
-    """Set `updates` (plain values) in a checkpoint's hyper_parameters.meta, atomically;
-    the rest of the file is unchanged. A bundled-weights file is not rewritten in place."""
+#: Why a bundled-weights file is not rewritten (update_checkpoint_meta's default).
+BUNDLE_NOT_REWRITTEN = ("a bundled-weights file is not rewritten in place; re-export it "
+                        "(python -m semkp.pretrained.export)")
+
+
+def update_checkpoint_meta(path: str | Path, updates: dict, remove: tuple = (),
+                           bundle_problem: str = BUNDLE_NOT_REWRITTEN) -> None:
+    """Set `updates` (plain values) in a checkpoint's hyper_parameters.meta and drop the
+    keys `remove`, atomically; the rest of the file is unchanged. A bundled-weights file
+    is not rewritten in place (SemkpError `bundle_problem` naming it)."""
     from semkp.io import atomic_path
     path = resolve_checkpoint(path)
     ckpt = read_checkpoint(path)
     if ckpt.get("semkp_bundle"):
-        raise SemkpError("a bundled-weights file is not rewritten in place; re-export it "
-                         "(python -m semkp.pretrained.export)", path)
-    ckpt["hyper_parameters"]["meta"].update(updates)
+        raise SemkpError(bundle_problem, path)
+    meta = ckpt["hyper_parameters"]["meta"]
+    for key in remove:
+        meta.pop(key, None)
+    meta.update(updates)
     with atomic_path(path) as tmp:
         torch.save(ckpt, tmp)
 

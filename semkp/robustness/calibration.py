@@ -13,8 +13,6 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from semkp import io
-from semkp.errors import SemkpError
 from semkp.robustness.faults import FAULTS
 from semkp.inference import Predictor
 from semkp.robustness.outputs import _json_safe
@@ -45,22 +43,16 @@ def store_calibration(ckpt_path: str | Path, calibration: Mapping) -> None:
     """Write the calibrated threshold into a checkpoint's meta, atomically: meta
     `low_confidence` (the threshold; left out when there was none) and
     `low_confidence_calibration` (the details). The rest of the file is unchanged."""
-    import torch
-    from semkp.inference import read_checkpoint, resolve_checkpoint
-    path = resolve_checkpoint(ckpt_path)
-    ckpt = read_checkpoint(path)
-    if ckpt.get("semkp_bundle"):  # e.g. ckpt=pretrained: the file inside the package
-        raise SemkpError("a bundled-weights file is not calibrated in place (it may be the "
-                         "model installed with semkp); calibrate a checkpoint of semkp.train, "
-                         "e.g. one fine-tuned from it with init_from=", path)
-    meta = ckpt["hyper_parameters"]["meta"]
-    if calibration.get("threshold") is None:
-        meta.pop("low_confidence", None)
-    else:
-        meta["low_confidence"] = float(calibration["threshold"])
-    meta["low_confidence_calibration"] = _json_safe(dict(calibration))
-    with io.atomic_path(path) as tmp:
-        torch.save(ckpt, tmp)
+    from semkp.inference import update_checkpoint_meta
+    threshold = calibration.get("threshold")
+    update_checkpoint_meta(
+        ckpt_path,
+        {"low_confidence_calibration": _json_safe(dict(calibration)),
+         **({} if threshold is None else {"low_confidence": float(threshold)})},
+        remove=("low_confidence",) if threshold is None else (),
+        bundle_problem="a bundled-weights file is not calibrated in place (it may be the "
+                       "model installed with semkp); calibrate a checkpoint of semkp.train, "
+                       "e.g. one fine-tuned from it with init_from=")
 
 
 def calibration_line(label: str, cal: Mapping) -> str:

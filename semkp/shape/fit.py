@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 import torch
+from lightning.fabric.utilities.apply_func import move_data_to_device
 
 from semkp import io
 from semkp.errors import SemkpError
@@ -131,23 +132,13 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -
             pts = batch["points"].to(device)
             nbrs = batch.get("nbrs") or None
             if nbrs is not None:
-                nbrs = _to(nbrs, device)
+                nbrs = move_data_to_device(nbrs, device)
             h = net(pts, nbrs).float().cpu()
             for b in range(h.shape[0]):
                 out.append((h[b], batch["points"][b].float().cpu(), batch["keypoints"][b].double().numpy()))
     finally:
         net.train(was_training)
     return out
-
-
-def _to(x, device):
-    if isinstance(x, torch.Tensor):
-        return x.to(device)
-    if isinstance(x, dict):
-        return {k: _to(v, device) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return type(x)(_to(v, device) for v in x)
-    return x
 
 
 def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,

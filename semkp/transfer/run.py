@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
-import torch
 
 from semkp import io
 from semkp.errors import SemkpError
@@ -55,7 +54,7 @@ def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.0
     {errors: {method: (S, m) cm}, confidence (S, m), plausibility (S,) or None, placed
     (S, m) or None, scans [names]}."""
     from semkp.data import ScanDataset, find_scans
-    from semkp.inference.evaluate import methods_of, scan_metrics
+    from semkp.inference.evaluate import item_metrics, methods_of
     from semkp.inference import input_rows
     files = find_scans(folder)
     ds = ScanDataset(files, target=predictor.meta.get("target") or {}, schema=predictor.schema)
@@ -65,12 +64,7 @@ def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.0
         item = ds[i]
         sel = input_rows(item["points"].shape[0], item["name"], predictor.n_points,
                          predictor.min_points, seed, files[i])
-        pts = torch.from_numpy(item["points"][sel]).to(predictor.device)
-        with torch.inference_mode():
-            heat = predictor.net(pts[None], None)[0]
-        r = scan_metrics(heat, pts, torch.from_numpy(item["target"][sel]).to(predictor.device),
-                         torch.from_numpy(item["keypoints"]).to(predictor.device), radius,
-                         predictor.decoder)
+        r = item_metrics(predictor, item, sel, radius)
         r["name"] = item["name"]
         rows.append(r)
     if not rows:
