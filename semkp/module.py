@@ -214,7 +214,7 @@ class KeypointModule(L.LightningModule):
             return
         dm = getattr(self.trainer, "datamodule", None)
         files = getattr(dm, "files", None) or {}
-        if not self.hparams.get("shape_decoder", True) or not files.get("train") or not files.get("val"):
+        if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
         from semkp.shape.fit import fit_decoder
         try:
