@@ -1,10 +1,12 @@
-# Camera ids of the scanning rig: which id sits where. The real rig's ids: the top
-# camera is 9, the right side (-x) holds 0-4 and 10-12, the left side (+x) 5-8 and
-# 13-16 (docs/RIG.md). Which of a side's ids form its lower and its upper row is not
-# recorded for the real rig; this split (lower row = the first four ids) is our choice.
-# Each row lists its cameras from the front of the race (low y) to the rear.
+# Camera ids of the scanning rig: which id sits where. The real rig's ids (docs/RIG.md):
+# the top camera is 9, the right side (-x) holds 0-4 and 10-12, the left side (+x) 5-8
+# and 13-16. The rows follow the median height of each camera's points on a real scan:
+# lower rows right 3, 4, 11, 12 and left 7, 8, 15, 16; upper rows right 0, 1, 2, 10 and
+# left 5, 6, 13, 14. The order of a row's cameras along the race is not recorded for
+# the real rig; each row lists its ids ascending, from the front of the race (low y) to
+# the rear (our choice).
 top: [9]
-right_lower: [0, 1, 2, 3]
-right_upper: [4, 10, 11, 12]
-left_lower: [5, 6, 7, 8]
-left_upper: [13, 14, 15, 16]
+right_lower: [3, 4, 11, 12]
+right_upper: [0, 1, 2, 10]
+left_lower: [7, 8, 15, 16]
+left_upper: [5, 6, 13, 14]

@@ -6,15 +6,18 @@ defaults:
   - /cameras@cameras: rig17   # camera ids: the real rig's layout (conf/cameras/)
   - _self_
 
-version: 3              # bump when the generator's output changes for the same config
+version: 4              # bump when the generator's output changes for the same config
 seed: 0                 # with (cohort, animal index) it seeds every random draw
 n_points: 20000         # points per scan after filtering (random subset)
 cohorts:                # name -> number of animals; each cohort has its own calibration
   train: 274
   test: 136
 
-animal:                 # shape: [mean, low, high]; drawn as a clipped normal, sd = (high-low)/4
+animal:                 # shape: [mean, low, high]; a normal of sd spread * (high - low), clipped
   size_correlation: 0.6 # share of one common "frame size" factor among the length draws
+  spread: 0.35          # sd as a share of the range: the herd fills docs/RIG.md's ranges (v3: 0.25)
+  clip_margin: 0.1      # draws reach this share of the range past low and high (v3: 0)
+  hip_keypoint_behind: 0.195 # annotation rule: the hip keypoint ~16 cm behind the hind-leg tops (v3: 0.10)
   hip_height: [1.30, 1.14, 1.45]
   withers_ratio: [0.97, 0.95, 1.00]     # withers height / hip height
   body_length: [1.45, 1.30, 1.60]       # point of shoulder to pin bone
@@ -36,7 +39,8 @@ animal:                 # shape: [mean, low, high]; drawn as a clipped normal, s
 posture:                # uniform in +-value unless said otherwise
   leg_swing: 17.5       # each leg fore/aft from vertical
   leg_spread: 0.05      # lateral foot displacement
-  neck_pitch: 30.0
+  neck_pitch: 35.0      # around neck_pitch_center: -30..+40, raised heads included (v3: +-30)
+  neck_pitch_center: 5.0
   neck_yaw: 10.0
   yaw: 15.0             # whole animal; reduced until the trunk fits the race
   lateral_offset: 0.05  # from the race centre line (also limited by the race)
@@ -61,7 +65,8 @@ rig:
   box_margin: 0.015              # race box = inside the walls minus this margin
   floor_margin: 0.03
   box_y: [-0.46, 1.08]           # background crop along the race: the rig's span
-  depth_clamp_margin: 0.0        # lower-row cameras keep depth up to the race's centre plane + this
+  depth_clamp_margin: 0.15       # lower-row cameras keep depth up to the race's centre plane + this:
+                                 # the far-side front legs' inner faces under the brisket (v3: 0)
   depth_clamp_margin_upper: 0.0  # the same for the upper rows
 
 collection:             # one data collection (semkp/synthetic/collection.py): spreads of its draws
@@ -77,6 +82,7 @@ collection:             # one data collection (semkp/synthetic/collection.py): s
   lower_z: 0.015                 # lower rows' height, sd m (how far down the legs they see)
   lower_z_follow: 1.0            #   set for the herd: follows this share of its mean leg-top height's shift
   box_y: 0.02                    # each end of the background crop, sd m
+  scan_box_y: 0.06               # and again per scan, sd m (v3: 0)
   depth_clamp_margin: 0.0        # sd m
   noise_scale: 0.15              # depth noise multiplier, sd of its log
   hole_scale: 0.3                # hole patches multiplier, sd of its log

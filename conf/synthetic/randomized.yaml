@@ -12,9 +12,6 @@ cohorts:
   train: 274
   test: 68
 
-rig:
-  depth_clamp_margin: 0.03        # mean of the per-collection draw (clipped at 0)
-
 collection:
   scans_per_collection: 10
   build_rotation: 2.0

@@ -222,7 +222,10 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
         side = LEG_SIDE[leg]
         o[kp] = (side * 2.0, target[1], target[2])
         d[kp] = (-side, 0.0, 0.0)
-    o[at("hip")] = (0.0, k["yh"] + 0.10, 3.0)
+    # The hip keypoint: the top midline over the pelvis, hip_keypoint_behind the hip
+    # joint line (yh). Real annotators put it ~16 cm behind the hind-leg tops
+    # (docs/RIG.md); 0.195 m gives about that on the default herd (v3: 0.10, 7.7 cm).
+    o[at("hip")] = (0.0, k["yh"] + p.hip_keypoint_behind, 3.0)
     # Neck: straight down onto the crest point NECK_KEYPOINT_ARC along the neck (the
     # crest vertex of that section; the trunk's top if it still covers the crest).
     c0, axis, _, up = neck_axis(p)

@@ -39,6 +39,7 @@ from semkp.synthetic.params import SIZE_PARAMS
 from semkp.synthetic.rig import Calibration, cohort_seed, nominal_rig, perturb
 
 COLLECTION_STREAM = 0xC011EC7  # seed word of collection draws (not an animal index)
+SCAN_CROP_STREAM = 0xC80B      # seed word of a scan's own crop ends (after its index)
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,20 @@ class Collection:
                              self.rig.depth_clamp_margin_upper)
         return np.where(m.side != 0, np.minimum(clamp, self.sensor.max_range),
                         self.sensor.max_range)
+
+
+def scan_rig(g: GeneratorConfig, coll: "Collection", index: int) -> RigConfig:
+    """The collection's rig with scan `index`'s own crop ends along the race: each end of
+    the background crop moves by N(0, collection.scan_box_y) m for this scan, so how much
+    of the head and the rump a scan keeps varies from scan to scan, not only between
+    collections (real clouds run from 1.53 to 1.68 m along the race). Seeded by (seed,
+    cohort, index) alone: the animal's own draws are untouched."""
+    sd = g.collection.scan_box_y
+    if sd <= 0:
+        return coll.rig
+    rng = np.random.default_rng(cohort_seed(g.seed, coll.cohort) + [int(index), SCAN_CROP_STREAM])
+    lo, hi = np.add(coll.rig.box_y, rng.normal(size=2) * sd)
+    return dataclasses.replace(coll.rig, box_y=(float(lo), float(max(hi, lo + 0.5))))
 
 
 def collection_of(g: GeneratorConfig, index: int) -> int:

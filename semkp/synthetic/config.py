@@ -21,8 +21,15 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 @dataclass(frozen=True)
 class AnimalRanges:
-    """Shape draws: each `[mean, low, high]` in metres (ratios for `withers_ratio`)."""
+    """Shape draws: each `[mean, low, high]` in metres (ratios for `withers_ratio`),
+    drawn as a normal of sd `spread * (high - low)` about the mean, clipped to the range
+    widened by `clip_margin * (high - low)` at each end. `hip_keypoint_behind`: where
+    the hip keypoint is annotated, metres behind the body model's hip joint line (an
+    annotation rule, docs/RIG.md's keypoint table)."""
     size_correlation: float
+    spread: float
+    clip_margin: float
+    hip_keypoint_behind: float
     hip_height: tuple
     withers_ratio: tuple
     body_length: tuple
@@ -101,6 +108,7 @@ class CollectionConfig:
     lower_z: float
     lower_z_follow: float
     box_y: float
+    scan_box_y: float
     depth_clamp_margin: float
     noise_scale: float
     hole_scale: float
@@ -311,6 +319,8 @@ def _validate(g: GeneratorConfig) -> None:
            "animal.belly_sag must be [mean, low, high] with 0 <= low <= mean <= high")
     for p in ("size_correlation", "hump_probability", "tail_probability"):
         _check(0 <= getattr(a, p) <= 1, f"animal.{p} must be in [0, 1]")
+    _check(a.spread > 0 and a.clip_margin >= 0,
+           "animal.spread must be > 0 and animal.clip_margin >= 0")
     for f in fields(PostureRanges):
         if not f.name.endswith("_center"):
             _check(getattr(g.posture, f.name) >= 0, f"posture.{f.name} must be >= 0")

@@ -27,7 +27,7 @@ from semkp.synthetic.body import KEYPOINT_MIRROR, build_body, fit_in_race, place
 from semkp.synthetic.config import GeneratorConfig, parse_config
 from semkp.synthetic.filters import downsample_keeping, filter_cloud, random_subset
 from semkp.synthetic.params import AnimalParams, sample_animal
-from semkp.synthetic.collection import Collection, collection_of, draw_collection
+from semkp.synthetic.collection import Collection, collection_of, draw_collection, scan_rig
 from semkp.synthetic.rig import Intrinsics, cohort_seed
 from semkp.synthetic.scene import race_box_mask, race_mesh
 from semkp.synthetic.sensor import RayScene, capture
@@ -75,7 +75,7 @@ def render_animal(g: GeneratorConfig, coll: Collection, p: AnimalParams,
                   ) -> SyntheticScan:
     """The filtered, downsampled merged scan of animal p, scan `index` of its cohort
     (see the module docstring)."""
-    r, s = coll.rig, coll.sensor
+    r, s = scan_rig(g, coll, index), coll.sensor   # the collection's rig, this scan's crop
     body = place_in_rig(build_body(p), rig_transform(p, r.race_center_x, r.floor_z,
                                                      r.animal_y))
     scene = RayScene([body.mesh, race_mesh(r)])  # geometry 0 = the animal

@@ -57,14 +57,18 @@ class AnimalParams:
     yaw: float
     lateral_offset: float
     forward_offset: float
+    hip_keypoint_behind: float = 0.10  # annotation rule: hip keypoint behind the hip joint line, m
 
     def replace(self, **kw) -> "AnimalParams":
         return dataclasses.replace(self, **kw)
 
 
-def _clipped_normal(rng: np.random.Generator, spec: tuple, z: float) -> float:
+def _clipped_normal(rng: np.random.Generator, spec: tuple, z: float, spread: float,
+                    margin: float) -> float:
+    """mean + z * spread * (high - low), clipped to [low, high] widened by margin * range."""
     mean, lo, hi = spec
-    return float(np.clip(mean + z * (hi - lo) / 4.0, lo, hi))
+    span = hi - lo
+    return float(np.clip(mean + z * spread * span, lo - margin * span, hi + margin * span))
 
 
 def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
@@ -74,10 +78,10 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
     common = rng.standard_normal()
     own = rng.standard_normal(len(SIZE_PARAMS))
     z = rho * common + np.sqrt(1.0 - rho * rho) * own
-    size = {name: _clipped_normal(rng, getattr(shape, name), float(zi))
-            for name, zi in zip(SIZE_PARAMS, z)}
-    withers_ratio = _clipped_normal(rng, shape.withers_ratio, rng.standard_normal())
-    belly_sag = _clipped_normal(rng, shape.belly_sag, rng.standard_normal())
+    draw = lambda spec, zi: _clipped_normal(rng, spec, zi, shape.spread, shape.clip_margin)
+    size = {name: draw(getattr(shape, name), float(zi)) for name, zi in zip(SIZE_PARAMS, z)}
+    withers_ratio = draw(shape.withers_ratio, rng.standard_normal())
+    belly_sag = max(0.0, draw(shape.belly_sag, rng.standard_normal()))
     has_hump = rng.random() < shape.hump_probability
     hump = float(rng.uniform(*shape.hump_height)) if has_hump else 0.0
     has_tail = bool(rng.random() < shape.tail_probability)
@@ -91,7 +95,8 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
         neck_yaw=float(u(posture.neck_yaw)),
         yaw=posture.yaw_center + float(u(posture.yaw)),
         lateral_offset=posture.lateral_center + float(u(posture.lateral_offset)),
-        forward_offset=float(u(posture.forward_offset)), **size)
+        forward_offset=float(u(posture.forward_offset)),
+        hip_keypoint_behind=shape.hip_keypoint_behind, **size)
 
 
 def mirror_animal(p: AnimalParams) -> AnimalParams:
