@@ -17,7 +17,7 @@ animal:                 # shape: [mean, low, high]; a normal of sd spread * (hig
   size_correlation: 0.6 # share of one common "frame size" factor among the length draws
   spread: 0.35          # sd as a share of the range: the herd fills docs/RIG.md's ranges (v3: 0.25)
   clip_margin: 0.1      # draws reach this share of the range past low and high (v3: 0)
-  hip_keypoint_behind: 0.195 # annotation rule: the hip keypoint ~16 cm behind the hind-leg tops (v3: 0.10)
+  hip_keypoint_behind: 0.15  # annotation rule: the hip keypoint ~12 cm behind the hind-leg tops (v3: 0.10, 7.7 cm; real 16 cm, docs/RIG.md)
   hip_height: [1.30, 1.14, 1.45]
   withers_ratio: [0.97, 0.95, 1.00]     # withers height / hip height
   body_length: [1.45, 1.30, 1.60]       # point of shoulder to pin bone
@@ -58,13 +58,13 @@ rig:
   lower_pitch: 0.0      # degrees down: the lower rows look horizontally at the flank
   upper_z: 0.42
   upper_pitch: 25.0
-  top_z: 0.85           # 0.7..1.0 m above the back
+  top_z: 0.95           # 0.7..1.0 m above the back (v3: 0.85; higher keeps tall animals' hips in its strip)
   top_y: 0.40           # strip of the back from the neck's base to the hips
   kickboard_height: 0.45         # solid lower wall, below the near cameras' view
   rail_z: 0.45                   # top rail centre
   box_margin: 0.015              # race box = inside the walls minus this margin
   floor_margin: 0.03
-  box_y: [-0.46, 1.08]           # background crop along the race: the rig's span
+  box_y: [-0.50, 1.18]           # background crop along the race: the real clouds span y -0.50..1.18 (v3: -0.46..1.08)
   depth_clamp_margin: 0.15       # lower-row cameras keep depth up to the race's centre plane + this:
                                  # the far-side front legs' inner faces under the brisket (v3: 0)
   depth_clamp_margin_upper: 0.0  # the same for the upper rows

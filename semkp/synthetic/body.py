@@ -224,7 +224,8 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
         d[kp] = (-side, 0.0, 0.0)
     # The hip keypoint: the top midline over the pelvis, hip_keypoint_behind the hip
     # joint line (yh). Real annotators put it ~16 cm behind the hind-leg tops
-    # (docs/RIG.md); 0.195 m gives about that on the default herd (v3: 0.10, 7.7 cm).
+    # (docs/RIG.md). The default 0.15 m gives ~12 cm (v3: 0.10, 7.7 cm): 0.195 (16 cm) left
+    # the hip unseen (> 2 cm from the cloud after 6 draws) in 11 of 26 scans.
     o[at("hip")] = (0.0, k["yh"] + p.hip_keypoint_behind, 3.0)
     # Neck: straight down onto the crest point NECK_KEYPOINT_ARC along the neck (the
     # crest vertex of that section; the trunk's top if it still covers the crest).
