@@ -112,8 +112,12 @@ def test_side_cameras_keep_their_half_of_the_race(cohort):
         lower = np.isin(s.camera, [i for r in ("right_lower", "left_lower")
                                    for i in LAYOUT.rows[r]])
         side = LAYOUT.side(s.camera[lower])
-        # the lower rows look level: their threshold is the centre plane (+- the build tilt)
-        assert (side * (p[lower, 0] - g.rig.race_center_x) > -0.03).all()
+        # the lower rows look level: their threshold is the centre plane plus their margin
+        # (+- the build tilt); the upper rows' is the centre plane
+        past = -side * (p[lower, 0] - g.rig.race_center_x)
+        assert (past < coll.rig.depth_clamp_margin + 0.03).all()
+        upper = np.isin(s.camera, [i for r in ("right_upper", "left_upper") for i in LAYOUT.rows[r]])
+        assert (LAYOUT.side(s.camera[upper]) * (p[upper, 0] - g.rig.race_center_x) > -0.03).all()
 
 
 def test_nothing_outside_the_crop_box(cohort):

@@ -235,6 +235,10 @@ def export(run_dir: str | Path, ckpt: str | Path | None = None, out_dir: str | P
             "tiny_metrics": tiny_metrics(tmp_w, cache_dir, log) if tiny else None,
             "config": config,
         }
+        if meta.get("shape_decoder_fit") is not None:
+            # the decoder training fitted into the checkpoint: how its knobs were chosen,
+            # as `python -m semkp.shape bundle=true` records a refit
+            prov["shape_decoder"] = meta["shape_decoder_fit"]
         prov = portable(prov, REPO, run_dir)  # run, config paths: no machine's absolute path
         tmp_p.write_text(json.dumps(prov, indent=1, default=str) + "\n")
     log(f"export: {weights_out} ({len(data) / 2**20:.2f} MiB, {prov['parameters']} parameters) "

@@ -21,6 +21,8 @@
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -94,6 +96,12 @@ class Decoded:
     evaluated: int
 
 
+@functools.lru_cache(maxsize=4)
+def _not_earlier(t: int) -> torch.Tensor:
+    """(t, t) bool: j >= i (topk order: j is not hotter than i)."""
+    return torch.ones(t, t, dtype=torch.bool).triu()
+
+
 def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings) -> Candidates:
     """heat (n, m), points (n, 3) (torch, one scan) -> Candidates (numpy)."""
     h = heat.float().clamp(0.0, 1.0)
@@ -108,11 +116,13 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     r2 = float(s.nms_radius) ** 2
     pj = pos.transpose(0, 1).contiguous()                                  # (m, t, 3)
     sq = pj.square().sum(-1)                                               # (m, t)
-    # squared distances by one batched product (torch.cdist is ~10x slower here)
-    near = torch.baddbmm(sq.unsqueeze(2) + sq.unsqueeze(1), pj, pj.transpose(1, 2),
-                         alpha=-2.0) < r2                                  # (m, t, t)
-    earlier = torch.ones(t, t, dtype=torch.bool).tril(-1)
-    is_mode = ~(near & earlier).any(-1)                                    # (m, t)
+    # |p_i - p_j|^2 < r2  <=>  |p_j|^2 - 2 p_i.p_j < r2 - |p_i|^2: one batched product
+    # (torch.cdist is ~10x slower here), +inf where j is not earlier than i, and the
+    # nearest earlier point by one float amin (~2x faster than thresholding the full
+    # squared distances and any() over (m, t, t) bools)
+    g = torch.bmm(pj, pj.transpose(1, 2)).mul_(-2.0).add_(sq.unsqueeze(1))  # (m, t, t)
+    g.masked_fill_(_not_earlier(t), float("inf"))
+    is_mode = g.amin(-1) >= r2 - sq                                        # (m, t)
     floor = vals[0] * float(s.min_relative_heat)                           # (m,)
     ok = is_mode & (vals.T >= floor[:, None]) & (vals.T >= 0)              # (m, t)
     # the first n_candidates modes of each keypoint, in order of heat
