@@ -18,6 +18,8 @@ LEG_SIDE = np.array([-1.0, -1.0, 1.0, 1.0])       # sign of x of each leg
 LEG_FRONT = np.array([False, True, True, False])  # fore legs
 LEG_MIRROR = (3, 2, 1, 0)
 
+MIN_LEG_SHARE = 0.30  # belly line at least this share of the hip height above the floor
+
 # Lengths that scale with the animal's frame size and share its common factor.
 SIZE_PARAMS = ("hip_height", "body_length", "chest_depth", "rib_width", "hip_width",
                 "shoulder_width", "forearm_diameter", "cannon_diameter", "neck_length",
@@ -81,6 +83,12 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
     draw = lambda spec, zi: _clipped_normal(rng, spec, zi, shape.spread, shape.clip_margin)
     size = {name: draw(getattr(shape, name), float(zi)) for name, zi in zip(SIZE_PARAMS, z)}
     withers_ratio = draw(shape.withers_ratio, rng.standard_normal())
+    # A deep chest on short legs leaves no leg below the belly (the hind leg's knots then
+    # fold and its keypoint ray misses the body): keep MIN_LEG_SHARE of the hip height
+    # below the belly line. Only herds drawn past the default's ranges reach it (the
+    # default's lowest draw is 0.33).
+    w0 = size["hip_height"] * withers_ratio
+    size["chest_depth"] = min(size["chest_depth"], w0 - MIN_LEG_SHARE * size["hip_height"])
     belly_sag = max(0.0, draw(shape.belly_sag, rng.standard_normal()))
     has_hump = rng.random() < shape.hump_probability
     hump = float(rng.uniform(*shape.hump_height)) if has_hump else 0.0
