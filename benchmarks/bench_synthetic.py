@@ -85,7 +85,9 @@ def realism(g, n: int, out_dir: Path | None, cohort: str = "test") -> dict:
     from joblib import Parallel, delayed
     coll = draw_collection(g, cohort)
     scans = Parallel(n_jobs=2)(delayed(synthesize_scan)(g, coll, i) for i in range(n))
-    s = summarize([scan_stats(coll, sc) for sc in scans])
+    stats = [scan_stats(coll, sc) for sc in scans]
+    s = summarize(stats)
+    s["scans_with_deep"] = int(sum(st.common["below_deep"] > 0 for st in stats))
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         first = scans[0]
@@ -104,6 +106,9 @@ TABLE = [
     ("own_side", "side cameras' points on their camera's side of the midline", "%", "99.5 %", ">= 99 %"),
     ("lower_z_min", "lowest z seen by the lower side cameras", "m", "-0.69 m", ""),
     ("lower_z_max", "highest z seen by the lower side cameras", "m", "-0.06 m", ""),
+    ("far_glimpses", "lower rows' points below z -0.75 m past the midline, per scan", "",
+     "28 (of the 29 below -0.75)", ""),
+    ("below_deep", "points below z -0.9 m, per scan", "", "a few (lowest -1.04 m)", ""),
     ("z_min", "lowest point z", "m", "-1.06 m (strays)", ""),
     ("top_share", "top camera share", "%", "1.7 %", "1-3 %"),
     ("upper_share", "upper side camera share, per camera", "%", "4.5..6 %", ""),
@@ -136,40 +141,52 @@ NOTES = [
     "(Generator v2 kept them at one height: the training collection's herd, drawn "
     "with leg tops 8 cm higher, then showed 10.6 cm of leg.)",
     "- Each side camera keeps only its own side of the race: its front end drops depth "
-    "beyond the race's centre plane along its calibrated optical axis (a depth threshold "
-    "filter, as set when the rig is built). For the level lower rows that plane is the "
-    "centre plane; for the upper rows (25 degrees down) it leans, stopping short of the "
-    "midline on top of the back and reaching past it low down.",
+    "beyond a plane along its calibrated optical axis (a depth threshold filter, as set "
+    "when the rig is built). For the upper rows (25 degrees down) that plane is the race's "
+    "centre plane; it leans, stopping short of the midline on top of the back and "
+    "reaching past it low down. For the level lower rows it lies 15 cm past the centre "
+    "plane (rig.depth_clamp_margin, generator v4): on the real scan 28 of the 29 points "
+    "below z -0.75 m are the inner faces of the far-side front legs under the brisket, "
+    "seen by the lower rows (docs/RIG.md), so the real threshold reaches past the centre.",
     "- The head and the far rump are outside the background crop along the race "
-    "(rig.box_y, the span the rig covers): animals stand with the middle of the trunk at "
-    "y 0.425 +- 8 cm, so the crop falls about 20 cm ahead of the neck and behind the hip.",
+    "(rig.box_y -0.50..1.18 m, the real clouds' span). Each collection moves both ends "
+    "by 2 cm (sd) and, since v4, each scan by 6 cm more (collection.scan_box_y), so the "
+    "cloud's length along the race varies from scan to scan as the real ones do.",
     "- Strays: flying pixels trail up to 0.6 m behind depth edges along the view ray "
     "(belly and leg silhouettes against the far side), and what survives ROR/SOR stays.",
-    "- Not reproduced: the real scan's few strays down to z -1.06 m. Here the lowest "
-    "points lie near z -0.85 (near-side legs seen by the lower rows): with the depth "
-    "threshold at the centre plane a level lower-row camera at z -0.33 cannot return a "
-    "point below -0.33 - 0.93 tan(29 deg) = -0.85 m, and flying pixels farther down "
-    "the view ray are isolated, so ROR removes them (tried: trails up to 1.2 m instead "
-    "of 0.6 m add no point below the leg tops). The real strays lie low on the far "
-    "side, so the real front end lets some of it through. Opening the lower rows' "
-    "threshold past the centre plane brings such glimpses, but also the far side's "
-    "brisket and belly (measured on 32 + 32 scans: 12 cm past it, lowest points "
-    "-0.87 m on the test collection and the own-side share 98.7 %; 15 cm past it, "
-    "-0.89 m and 98.6 %, against >= 99 %). The domain-randomised preset "
-    "(conf/synthetic/randomized.yaml) draws the threshold past the centre per "
-    "collection, which brings points below z -0.9 into some collections.",
+    "- Below z -0.9 m: with the lower rows' threshold at the centre plane (v3) a level "
+    "lower-row camera at z -0.33 could not return a point below -0.33 - 0.93 tan(29 deg) "
+    "= -0.85 m. With 15 cm past it (v4) the far-side legs under the brisket come through, "
+    "down to -0.93 m here (the real scan: -1.04). The price is the own-side share: the "
+    "same opening lets the far side's brisket and belly through (98.6 % against the "
+    "real 99.5 % and the bound >= 99 %), and about twice the real scan's points below "
+    "-0.75 m. A threshold past the centre for the lower rows only, deep enough for "
+    "strays below -0.9 m and shallow enough for >= 99 % own-side, was not found: "
+    "12 cm gave -0.87 m and 98.7 %, 15 cm -0.89..-0.93 m and 98.6 % (32 + 32 scans).",
 ]
 
 
 EXTRA_NOTES = [
     "",
-    '## Where it stands (measured 2026-12-18; issue 12 still open)',
-    '',
-    "- Both collections now meet the coverage bounds over all their scans (`experiments/synthetic/collections/`: train 274 scans 4.6 cm and 0.52 %, test 136 scans 4.9 cm and 0.52 %; generator v2's training collection had 10.6 cm and 1.20 %, because its rows stayed at one height for a herd whose leg tops were drawn 8 cm higher).",
-    '- 5 % of the keypoints lie more than 2 cm from the seen surface (max 8.7 cm, leg tops of short animals that the level lower rows no longer see): after 6 draws the best animal is kept, so those annotations sit on the nearest seen point, up to 9 cm off.',
-    '- No strays below z -0.9 m in the default (the real scan has some down to -1.06); see the last mechanism above for why, and what opening the threshold costs.',
-    '- Registration error p95 8.4 mm against the real ~7 mm; bounding box y 1.53 m and z 1.07 m against the real 1.68 and 1.35 m (the real scan keeps more of the head, the rump and the strays).',
-    '- Speed: the whole default data set generates in 10.9 min with 2 jobs on the quiet machine (`benchmarks/bench_synthetic.py --full`, 2026-12-18; target <= 15 min); one scan costs 0.63-0.68 s of one core.',
+    "## Where it stands (generator v4, measured 2026-12-21; issue 26 open)",
+    "",
+    "- Generator v4 draws the herd wider (spread 0.35 of each range, 10 % past its ends; "
+    "v3: 0.25 and none), the hip keypoint further behind the hind-leg tops "
+    "(animal.hip_keypoint_behind 0.15; about 12 cm, the real annotation 16 cm), raised heads (neck pitch -30..+40 degrees), the crop's ends per "
+    "scan, the lower rows' threshold 15 cm past the centre and the camera rows of the "
+    "real scan (conf/cameras/rig17.yaml).",
+    "- Some scans now have strays below z -0.9 m (17 of the 32 here), from the lower "
+    "rows' far-side glimpses; but the own-side share (98.6 %) is below the >= 99 % bound, "
+    "and the cloud now reaches further below the leg tops than the real one (1.2 % of "
+    "points more than 10 cm below them, against 0.4 % and the bound 0.2..1 %; 9.9 cm "
+    "from the leg tops to the 1st percentile of z against 5.4 cm and 3..9 cm). v3 met "
+    "those two bounds and had no point below -0.85 m.",
+    "- Bounding box y 1.67 m (1.46..1.88) against the real 1.68 m (v3: 1.53 in every "
+    "scan); z 1.18 against 1.35 m (the real scan's head is raised more than most).",
+    "- Registration error p95 9.4 mm against the real ~7 mm.",
+    "- Speed: the whole default data set generates in 15.0 min with 2 jobs on the quiet "
+    "machine (v4, 2026-12-19; target <= 15 min); v3 took 10.9 min. The per-scan time "
+    "above is as measured at the time of writing.",
 ]
 
 
@@ -220,6 +237,8 @@ def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str
         ("registration error between cameras (p50 / p95)",
          f"{mm(s['registration_p50'])} / {mm(s['registration_p95'])}", "p95 ~ 7 mm", "few mm"),
         ("frame (head -y, right -x, z up) in every scan", str(s["frame_ok_all"]), "", "yes"),
+        ("scans with points below z -0.9 m", f"{s['scans_with_deep']} of {s['n_scans']}",
+         "1 of 1", "some"),
     ]
     lines = [
         "# Realism of the synthetic scans",

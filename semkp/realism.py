@@ -33,6 +33,8 @@ ROWS = [
     ("own_side", "side cameras' points on their camera's side of the midline", "%"),
     ("lower_z_min", "lowest z seen by the lower side cameras", "m"),
     ("lower_z_max", "highest z seen by the lower side cameras", "m"),
+    ("far_glimpses", "lower rows' points below z -0.75 m past the midline (count)", ""),
+    ("below_deep", "points below z -0.9 m (count)", ""),
     ("top_share", "top camera share of the points", "%"),
     ("upper_share", "upper side camera share (per camera)", "%"),
     ("lower_share", "lower side camera share (per camera)", "%"),

@@ -25,6 +25,7 @@ from semkp.scan import KeypointSchema
 BELOW_LEG_TOPS = 0.10      # "points more than 10 cm below the mean leg-top height"
 BEYOND_NECK_HIP = 0.20     # "more than 20 cm ahead of the neck / behind the hip"
 LOW_Z = -0.75              # "points below z = -0.75 m"
+DEEP_Z = -0.90             # "strays below z = -0.9 m": the real scan's far-side glimpses reach -1.04
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,9 @@ def scan_coverage(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
       behind the hip along +y (nan without such keypoints)
     - own_side: share of the side cameras' points on their camera's side of the
       animal's midline; lower_z_min / lower_z_max: z range of the lower rows' points
+    - far_glimpses: number of the lower rows' points below z -0.75 m on their camera's
+      far side of the midline (what a lower row sees of the far legs under the brisket)
+    - below_deep: number of points below z -0.9 m
     """
     z = points[:, 2]
     leg_z = leg_top_height(keypoints, roles)
@@ -97,6 +101,9 @@ def scan_coverage(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
     lower = row == 0
     out["lower_z_min"] = float(z[lower].min()) if lower.any() else float("nan")
     out["lower_z_max"] = float(z[lower].max()) if lower.any() else float("nan")
+    far = lower & on_side & (side * (points[:, 0] - mid) < 0)
+    out["far_glimpses"] = float(np.sum(far & (z < LOW_Z)))
+    out["below_deep"] = float(np.sum(z < DEEP_Z))
     return out
 
 

@@ -165,20 +165,20 @@ def test_kick_moves_one_camera_by_the_stated_angle_and_shift_and_no_other(level)
 
 # ----------------------------------------------------------------------------- row
 def test_row_drops_the_rows_cameras_and_notes_the_absent_ones():
-    scan = cow(cameras=(0, 4, 5, 13, 9, 10, 7))  # right_upper = 4 10 11 12: 11, 12 absent
+    scan = cow(cameras=(0, 4, 5, 13, 9, 10, 7))  # right_upper = 0 1 2 10: 1, 2 absent
     st = FaultSettings(layout=LAYOUT)
     faults = {f.value: f for f in fault_list(FAULT_CFG, "row")}
     (out,) = apply_fault(scan, faults["right_upper"], fault_rng(0, faults["right_upper"], "x"), st)
-    assert out.detail == "cameras 4 10"
-    assert not np.isin(out.scan.camera, [4, 10]).any()
-    assert out.scan.n == scan.n - np.isin(scan.camera, [4, 10]).sum()
-    assert st.notes[("row", "right_upper")] == {"cameras 11 12 absent": 1}
-    # right_lower = 0 1 2 3: only 0 is there
+    assert out.detail == "cameras 0 10"
+    assert not np.isin(out.scan.camera, [0, 10]).any()
+    assert out.scan.n == scan.n - np.isin(scan.camera, [0, 10]).sum()
+    assert st.notes[("row", "right_upper")] == {"cameras 1 2 absent": 1}
+    # right_lower = 3 4 11 12: only 4 is there
     (low,) = apply_fault(scan, faults["right_lower"], fault_rng(0, faults["right_lower"], "x"), st)
-    assert low.detail == "cameras 0"
+    assert low.detail == "cameras 4"
     none = cow(cameras=(5, 6, 7, 8, 9, 13, 14))  # no right camera at all
     assert apply_fault(none, faults["right_upper"], fault_rng(0, faults["right_upper"], "x"), st) == []
-    assert "skipped: none of cameras 4 10 11 12 in the scan" in st.notes[("row", "right_upper")]
+    assert "skipped: none of cameras 0 1 2 10 in the scan" in st.notes[("row", "right_upper")]
 
 
 def test_row_needs_a_layout_and_a_known_row():

@@ -15,14 +15,14 @@ LAYOUT = CameraLayout.default()
 
 
 def two_flanks(n: int = 500):
-    """Camera 0 (right lower row) sees x = 0.65, camera 5 (left lower) x = 1.05, each a
+    """Camera 3 (right lower row) sees x = 0.65, camera 7 (left lower) x = 1.05, each a
     column of n points from z -1 to 0 and y -0.5 to 1.0; keypoints: leg tops at z -0.5
     on the flanks, neck at y -0.2 and hip at y 0.7 on the midline x 0.85."""
     z = np.linspace(-1.0, 0.0, n)
     y = np.linspace(-0.5, 1.0, n)
     pts = np.concatenate([np.stack([np.full(n, 0.65), y, z], 1),
                           np.stack([np.full(n, 1.05), y, z], 1)])
-    cam = np.repeat([0, 5], n)
+    cam = np.repeat([3, 7], n)
     kp = np.array([[0.65, 0.8, -0.5], [0.65, 0.0, -0.5], [0.85, 0.7, 0.1],
                    [0.85, -0.2, 0.1], [1.05, 0.0, -0.5], [1.05, 0.8, -0.5]])
     return pts, cam, kp
@@ -53,6 +53,21 @@ def test_own_side_counts_points_across_the_midline():
     pts[:10, 0] = 0.9            # 10 of the right camera's points beyond the midline
     s = scan_stats(pts, cam, kp, CATTLE, LAYOUT)
     assert s["own_side"] == pytest.approx(1 - 10 / 1000)
+
+
+def test_far_side_glimpses_and_deep_strays_are_counted():
+    pts, cam, kp = two_flanks()
+    n_deep = int(np.sum(pts[:, 2] < -0.9))       # both flanks run down to z -1
+    # 7 of the right lower camera's points moved past the midline, 4 of them low
+    moved = np.flatnonzero(cam == 3)[[0, 1, 2, 3, 300, 301, 302]]
+    pts[moved, 0] = 0.95
+    s = scan_stats(pts, cam, kp, CATTLE, LAYOUT)
+    z_moved = pts[moved, 2]
+    assert s["far_glimpses"] == np.sum(z_moved < -0.75) == 4
+    assert s["below_deep"] == n_deep
+    # an upper-row camera past the midline is no lower-row glimpse
+    cam[moved] = 0
+    assert scan_stats(pts, cam, kp, CATTLE, LAYOUT)["far_glimpses"] == 0
 
 
 def test_summarize_mean_min_max():

@@ -292,7 +292,7 @@ def test_experiment_robustness_composes_as_the_issues_sweep():
     assert cfg.task_name == "robustness" and cfg.trainer.max_epochs == 15
     rob = cfg.robustness
     assert rob.calibrate and rob.evaluate and rob.faults == "all"
-    assert list(rob.cameras.top) == [9] and list(rob.cameras.right_upper) == [4, 10, 11, 12]
+    assert list(rob.cameras.top) == [9] and list(rob.cameras.right_upper) == [0, 1, 2, 10]
     assert list(rob.fault.kick.severities[1]) == [1, 1] and list(rob.fault.cut.depths) == [0.0, 0.025, 0.05, 0.1]
 
 

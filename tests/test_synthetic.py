@@ -97,7 +97,8 @@ def test_coverage_like_the_real_rig(cohort):
 
 def test_side_cameras_keep_their_half_of_the_race(cohort):
     """The mechanism on its own: each side camera's front end drops what lies beyond
-    its depth threshold, the race's centre plane along its calibrated optical axis."""
+    its depth threshold, the depth at which its calibrated optical axis reaches the
+    race's centre plane (plus the lower rows' margin): a plane square to the axis."""
     g, coll, scans, _ = cohort
     m, depth = coll.calib.merged, coll.max_depth()
     for s in scans:
@@ -113,18 +114,30 @@ def test_side_cameras_keep_their_half_of_the_race(cohort):
                                    for i in LAYOUT.rows[r]])
         side = LAYOUT.side(s.camera[lower])
         # the lower rows look level: their threshold is the centre plane plus their margin
-        # (+- the build tilt); the upper rows' is the centre plane
+        # (+- the build tilt)
         past = -side * (p[lower, 0] - g.rig.race_center_x)
         assert (past < coll.rig.depth_clamp_margin + 0.03).all()
+        # the upper rows look down by upper_pitch: their plane leans with the axis, past
+        # the centre above the height z_c where the axis crosses it (top of the back, a
+        # raised head) and short of it below; 6 cm for the build's 1 deg / 1 cm per axis
         upper = np.isin(s.camera, [i for r in ("right_upper", "left_upper") for i in LAYOUT.rows[r]])
-        assert (LAYOUT.side(s.camera[upper]) * (p[upper, 0] - g.rig.race_center_x) > -0.03).all()
+        past = -LAYOUT.side(s.camera[upper]) * (p[upper, 0] - g.rig.race_center_x)
+        z = p[upper, 2]
+        pitch = np.radians(g.rig.upper_pitch)
+        z_c = g.rig.upper_z - g.rig.side_x * np.tan(pitch)
+        assert (past < (z - z_c) * np.tan(pitch + np.radians(3)) + 0.06).all()
+        assert (past[z < z_c - 0.05] < 0.03).all()
 
 
 def test_nothing_outside_the_crop_box(cohort):
+    from semkp.synthetic.collection import scan_rig
     from semkp.synthetic.scene import race_box_mask
-    _, coll, scans, _ = cohort
-    for s in scans:
-        assert race_box_mask(s.points.astype(np.float64), coll.rig).all()
+    g, coll, scans, _ = cohort
+    for i, s in enumerate(scans):
+        # each scan's own crop ends (collection.scan_box_y), not the collection's
+        rig = scan_rig(g, coll, i)
+        assert race_box_mask(s.points.astype(np.float64), rig).all()
+    assert len({scan_rig(g, coll, i).box_y for i in range(len(scans))}) == len(scans)
 
 
 def test_bounding_box(cohort):
