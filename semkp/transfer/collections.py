@@ -92,9 +92,10 @@ FACTORS: tuple[Factor, ...] = (
            _both(_scale("animal", ("hip_width",), 1.15), _scale("animal", ("rib_width", "chest_depth"), 1.10),
                  _set(animal__belly_sag=[0.10, 0.08, 0.12]))),
     # posture
-    Factor("head_raised", "posture", "neck pitched up 30-40 deg, the training range ends at 30 (head ~15-25 cm above the neck base)",
+    Factor("head_raised", "posture", "neck pitched up 30-40 deg (head ~15-25 cm above the neck base; "
+           "beyond v3's training range, inside v4's -30..+40)",
            _set(posture__neck_pitch=5.0, posture__neck_pitch_center=35.0)),
-    Factor("head_lowered", "posture", "neck pitched down 30-40 deg",
+    Factor("head_lowered", "posture", "neck pitched down 30-40 deg (beyond v3's and v4's -30)",
            _set(posture__neck_pitch=5.0, posture__neck_pitch_center=-35.0)),
     Factor("yaw_10", "posture", "whole body yawed 8-12 deg (the race permitting)",
            _set(posture__yaw=2.0, posture__yaw_center=10.0)),
