@@ -98,8 +98,8 @@ class Decoded:
 
 @functools.lru_cache(maxsize=4)
 def _not_earlier(t: int) -> torch.Tensor:
-    """(t, t) bool: j >= i (topk order: j is not hotter than i)."""
-    return torch.ones(t, t, dtype=torch.bool).triu()
+    """(t, t) float: +inf where j >= i (topk order: j is not hotter than i), else 0."""
+    return torch.zeros(t, t).masked_fill_(torch.ones(t, t, dtype=torch.bool).triu(), float("inf"))
 
 
 def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings) -> Candidates:
@@ -116,12 +116,14 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     r2 = float(s.nms_radius) ** 2
     pj = pos.transpose(0, 1).contiguous()                                  # (m, t, 3)
     sq = pj.square().sum(-1)                                               # (m, t)
-    # |p_i - p_j|^2 < r2  <=>  |p_j|^2 - 2 p_i.p_j < r2 - |p_i|^2: one batched product
-    # (torch.cdist is ~10x slower here), +inf where j is not earlier than i, and the
-    # nearest earlier point by one float amin (~2x faster than thresholding the full
-    # squared distances and any() over (m, t, t) bools)
-    g = torch.bmm(pj, pj.transpose(1, 2)).mul_(-2.0).add_(sq.unsqueeze(1))  # (m, t, t)
-    g.masked_fill_(_not_earlier(t), float("inf"))
+    # |p_i - p_j|^2 < r2  <=>  |p_j|^2 - 2 p_i.p_j < r2 - |p_i|^2. The right side's
+    # |p_j|^2 - 2 p_i.p_j is one batched product of [-2 p_i, 1] and [p_j, |p_j|^2]
+    # (torch.cdist is ~10x slower here), added in the same call to the +inf of "j is
+    # not earlier than i"; then the nearest earlier point by one float amin
+    ones = torch.ones(m, t, 1, dtype=pj.dtype)
+    a = torch.cat([pj * -2.0, ones], -1)                                   # (m, t, 4)
+    b = torch.cat([pj, sq.unsqueeze(-1)], -1)                              # (m, t, 4)
+    g = torch.baddbmm(_not_earlier(t), a, b.transpose(1, 2))               # (m, t, t)
     is_mode = g.amin(-1) >= r2 - sq                                        # (m, t)
     floor = vals[0] * float(s.min_relative_heat)                           # (m,)
     ok = is_mode & (vals.T >= floor[:, None]) & (vals.T >= 0)              # (m, t)
@@ -140,14 +142,18 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     flat = picks.clamp_min(0).reshape(-1)                                  # (m*K,)
     chan = cols.repeat_interleave(picks.shape[1])
     centre = p[flat]                                                       # (mK, 3)
-    # |p|^2 - 2 p.c + |c|^2 by one matrix product: in float32 its error (~1e-7 m^2) moves
-    # the 3 cm ball's edge by micrometres, and it is ~10x faster than differences
-    d2 = (centre.square().sum(1, keepdim=True) - 2.0 * centre @ p.T
-          + p.square().sum(1).unsqueeze(0))                                # (mK, n)
-    # rows of the transposed heat: a contiguous gather (columns of h are strided)
-    w = h.T.contiguous()[chan] * (d2 <= float(s.radius) ** 2)             # (mK, n)
-    tot = w.sum(1)
-    mean = (w @ p) / tot.clamp_min(1e-12).unsqueeze(-1)
+    # |c|^2 - 2 c.p + |p|^2 as one matrix product of [c, 1, |c|^2] and [-2 p, |p|^2, 1]:
+    # in float32 its error (~1e-7 m^2) moves the 3 cm ball's edge by micrometres, and it
+    # is ~10x faster than differences
+    c_aug = torch.cat([centre, torch.ones(len(centre), 1), centre.square().sum(1, keepdim=True)], 1)
+    p_aug = torch.cat([p * -2.0, p.square().sum(1, keepdim=True), torch.ones(n, 1)], 1)
+    d2 = c_aug @ p_aug.T                                                   # (mK, n)
+    # a ball holds a few hundred of the n points: sum over those pairs only
+    ci, pi = torch.nonzero(d2 <= float(s.radius) ** 2, as_tuple=True)
+    w = h[pi, chan[ci]]
+    tot = torch.zeros(len(centre), dtype=h.dtype).index_add_(0, ci, w)
+    acc = torch.zeros(len(centre), 3, dtype=p.dtype).index_add_(0, ci, w.unsqueeze(1) * p[pi])
+    mean = acc / tot.clamp_min(1e-12).unsqueeze(-1)
     refined = torch.where((tot > 0).unsqueeze(-1), mean, centre).reshape(m, -1, 3)
     positions, index, unary = [], [], []
     for j in range(m):
