@@ -4,7 +4,7 @@ sweep_epochs:
   long: 150
 tags:
 - dev
-seed: 42
+seed: 1
 train: true
 test: true
 torch_threads: auto
@@ -50,26 +50,26 @@ data:
         top:
         - 9
         right_lower:
+        - 3
+        - 4
+        - 11
+        - 12
+        right_upper:
         - 0
         - 1
         - 2
-        - 3
-        right_upper:
-        - 4
         - 10
-        - 11
-        - 12
         left_lower:
-        - 5
-        - 6
         - 7
         - 8
-        left_upper:
-        - 13
-        - 14
         - 15
         - 16
-      version: 3
+        left_upper:
+        - 5
+        - 6
+        - 13
+        - 14
+      version: 4
       seed: 0
       n_points: 20000
       cohorts:
@@ -77,6 +77,9 @@ data:
         test: 136
       animal:
         size_correlation: 0.6
+        spread: 0.35
+        clip_margin: 0.1
+        hip_keypoint_behind: 0.15
         hip_height:
         - 1.3
         - 1.14
@@ -141,7 +144,8 @@ data:
       posture:
         leg_swing: 17.5
         leg_spread: 0.05
-        neck_pitch: 30.0
+        neck_pitch: 35.0
+        neck_pitch_center: 5.0
         neck_yaw: 10.0
         yaw: 15.0
         lateral_offset: 0.05
@@ -158,16 +162,16 @@ data:
         lower_pitch: 0.0
         upper_z: 0.42
         upper_pitch: 25.0
-        top_z: 0.85
+        top_z: 0.95
         top_y: 0.4
         kickboard_height: 0.45
         rail_z: 0.45
         box_margin: 0.015
         floor_margin: 0.03
         box_y:
-        - -0.46
-        - 1.08
-        depth_clamp_margin: 0.0
+        - -0.5
+        - 1.18
+        depth_clamp_margin: 0.15
         depth_clamp_margin_upper: 0.0
       collection:
         scans_per_collection: 0
@@ -182,6 +186,7 @@ data:
         lower_z: 0.015
         lower_z_follow: 1.0
         box_y: 0.02
+        scan_box_y: 0.06
         depth_clamp_margin: 0.0
         noise_scale: 0.15
         hole_scale: 0.3
@@ -330,6 +335,7 @@ model:
   - 5.0
   - 10.0
   refine_radius: 0.03
+  shape_decoder: true
   scheduler_interval: epoch
 callbacks:
   model_checkpoint:
