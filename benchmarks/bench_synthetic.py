@@ -141,10 +141,12 @@ NOTES = [
     "(Generator v2 kept them at one height: the training collection's herd, drawn "
     "with leg tops 8 cm higher, then showed 10.6 cm of leg.)",
     "- Each side camera keeps only its own side of the race: its front end drops depth "
-    "beyond a plane along its calibrated optical axis (a depth threshold filter, as set "
-    "when the rig is built). For the upper rows (25 degrees down) that plane is the race's "
-    "centre plane; it leans, stopping short of the midline on top of the back and "
-    "reaching past it low down. For the level lower rows it lies 15 cm past the centre "
+    "beyond a depth along its calibrated optical axis (a depth threshold filter, as set "
+    "when the rig is built): the plane square to the axis where the axis meets the race's "
+    "centre plane. For the upper rows (25 degrees down, crossing the centre plane near "
+    "z 0) that plane leans: above z 0 it lies past the centre, by z tan 25 degrees (about "
+    "12 cm at z 0.25: the top of the back, a raised head), below z 0 short of it. For the "
+    "level lower rows it lies 15 cm past the centre "
     "plane (rig.depth_clamp_margin, generator v4): on the real scan 28 of the 29 points "
     "below z -0.75 m are the inner faces of the far-side front legs under the brisket, "
     "seen by the lower rows (docs/RIG.md), so the real threshold reaches past the centre.",
@@ -157,10 +159,13 @@ NOTES = [
     "- Below z -0.9 m: with the lower rows' threshold at the centre plane (v3) a level "
     "lower-row camera at z -0.33 could not return a point below -0.33 - 0.93 tan(29 deg) "
     "= -0.85 m. With 15 cm past it (v4) the far-side legs under the brisket come through, "
-    "down to -0.93 m here (the real scan: -1.04). The price is the own-side share: the "
-    "same opening lets the far side's brisket and belly through (98.6 % against the "
-    "real 99.5 % and the bound >= 99 %), and about twice the real scan's points below "
-    "-0.75 m. A threshold past the centre for the lower rows only, deep enough for "
+    "down to -0.93 m here (the real scan: -1.04). The price is in the own-side share: "
+    "the same opening lets the far side's brisket and belly through. Of the 1.45 % of "
+    "side-camera points past the midline (about 290 a scan; the real scan: 0.5 %), about "
+    "half are the lower rows' (brisket, belly, far legs) and half the upper rows' (the "
+    "top of the back past the spine, the head and rump ends); v3, without the opening, "
+    "had 99.27 %. The lower rows also bring about twice the real scan's points below "
+    "-0.75 m (54 a scan against 28). A threshold past the centre for the lower rows only, deep enough for "
     "strays below -0.9 m and shallow enough for >= 99 % own-side, was not found: "
     "12 cm gave -0.87 m and 98.7 %, 15 cm -0.89..-0.93 m and 98.6 % (32 + 32 scans).",
 ]
@@ -185,8 +190,12 @@ EXTRA_NOTES = [
     "scan); z 1.18 against 1.35 m (the real scan's head is raised more than most).",
     "- Registration error p95 9.4 mm against the real ~7 mm.",
     "- Speed: the whole default data set generates in 15.0 min with 2 jobs on the quiet "
-    "machine (v4, 2026-12-19; target <= 15 min); v3 took 10.9 min. The per-scan time "
-    "above is as measured at the time of writing.",
+    "machine (v4, 2026-12-19; target <= 15 min); v3 took 10.9 min. One draw of an "
+    "animal takes about 0.8 s of one core, but an animal whose keypoints the cameras do "
+    "not see is redrawn (up to 6 draws): the scans timed above, of the `bench` collection, "
+    "took 2-6 draws each, hence 3-6 s. Over the default data set it comes to 4.4 s of core "
+    "time a scan, geodesics included (v4's wider herd and the hip keypoint further back "
+    "redraw more often than v3's).",
 ]
 
 
