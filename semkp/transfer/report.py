@@ -78,16 +78,21 @@ def figure(res: dict):
     extraction; the 1.3 line."""
     from semkp.viz import plt
     factors = [f["name"] for f in res["factors"]]
+    # one colour per checkpoint, the extraction by its shade (argmax light, shape full):
+    # with several checkpoints a colour per bar would repeat
+    shade = {"argmax": 0.35, "refined": 0.65, "shape": 1.0}
     series = []
-    for ck in res["checkpoints"]:
+    for c, ck in enumerate(res["checkpoints"]):
         per = res["scores"][ck["label"]]
         for m in per[factors[0]]:
-            series.append((f"{ck['label']} / {m}", [per[f][m]["ratio"] for f in factors]))
+            series.append((f"{ck['label']} / {m}", [per[f][m]["ratio"] for f in factors],
+                           f"C{c % 10}", shade.get(m, 1.0)))
     fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(factors) + 3), 4.8))
     width = 0.8 / max(1, len(series))
     x = np.arange(len(factors))
-    for i, (name, vals) in enumerate(series):
-        ax.bar(x + (i - (len(series) - 1) / 2) * width, vals, width, label=name)
+    for i, (name, vals, colour, alpha) in enumerate(series):
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, vals, width, label=name,
+               color=colour, alpha=alpha)
     ax.axhline(HOLD_RATIO, color="k", ls="--", lw=1)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.set_xticks(x)
