@@ -95,14 +95,13 @@ def scan_coverage(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
     row = np.full(len(camera), -1, np.int64)
     row[known] = layout.row(camera[known])
     on_side = side != 0
-    mid = midline_x(keypoints, roles)
-    out["own_side"] = (float(np.mean(side[on_side] * (points[on_side, 0] - mid) > 0))
-                       if on_side.any() else float("nan"))
+    # > 0 on the camera's own side of the midline, < 0 past it, 0 for the top camera
+    across = side * (points[:, 0] - midline_x(keypoints, roles))
+    out["own_side"] = (float(np.mean(across[on_side] > 0)) if on_side.any() else float("nan"))
     lower = row == 0
     out["lower_z_min"] = float(z[lower].min()) if lower.any() else float("nan")
     out["lower_z_max"] = float(z[lower].max()) if lower.any() else float("nan")
-    far = lower & on_side & (side * (points[:, 0] - mid) < 0)
-    out["far_glimpses"] = float(np.sum(far & (z < LOW_Z)))
+    out["far_glimpses"] = float(np.sum(lower & (across < 0) & (z < LOW_Z)))
     out["below_deep"] = float(np.sum(z < DEEP_Z))
     return out
 

@@ -133,11 +133,11 @@ def test_nothing_outside_the_crop_box(cohort):
     from semkp.synthetic.collection import scan_rig
     from semkp.synthetic.scene import race_box_mask
     g, coll, scans, _ = cohort
-    for i, s in enumerate(scans):
-        # each scan's own crop ends (collection.scan_box_y), not the collection's
-        rig = scan_rig(g, coll, i)
+    # each scan's own crop ends (collection.scan_box_y), not the collection's
+    rigs = [scan_rig(g, coll, i) for i in range(len(scans))]
+    for s, rig in zip(scans, rigs):
         assert race_box_mask(s.points.astype(np.float64), rig).all()
-    assert len({scan_rig(g, coll, i).box_y for i in range(len(scans))}) == len(scans)
+    assert len({rig.box_y for rig in rigs}) == len(scans)
 
 
 def test_bounding_box(cohort):
