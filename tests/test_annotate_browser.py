@@ -7,7 +7,7 @@ conflicting edit on disk and a save of unplaced keypoints show their messages on
 page. A 20000-point synthetic scan measures the load time (reported, not asserted).
 The page opens the first scan of the queue by itself, names the open scan in its URL
 (#scan=NAME), follows back and forward and opens that scan again on a reload; the
-shape model's d2 sorts the list and shows in it.
+shape decoder's energy (the plausibility) sorts the list and shows in it.
 
 `make test-ui` runs it (marker `ui`, not part of `make test`). It needs /usr/bin/chromium
 (Debian's `chromium`) and the `ui` extra (playwright, which never downloads a browser
@@ -222,7 +222,7 @@ def test_the_url_names_the_open_scan_and_a_reload_opens_it(page_on):
     assert open_name(page) == "cow+1"
 
 
-def test_the_shape_models_d2_sorts_the_list_and_shows_in_it(page_on):
+def test_the_plausibility_sorts_the_list_and_shows_in_it(page_on):
     page, root, folder = page_on
     wait_predicted(page)
     page.select_option("#sort", "plausibility")
@@ -230,14 +230,14 @@ def test_the_shape_models_d2_sorts_the_list_and_shows_in_it(page_on):
     page.wait_for_function("document.querySelector('tr[data-name]').dataset.name === "
                            f"{order[0]['name']!r}")
     assert list_names(page) == [r["name"] for r in order]
-    d2 = [r["plausibility"] for r in order if r["plausibility"] is not None]
-    assert d2 == sorted(d2, reverse=True) and len(d2) == 7  # all but broken_ply
+    energy = [r["plausibility"] for r in order if r["plausibility"] is not None]
+    assert energy == sorted(energy, reverse=True) and len(energy) == 7  # all but broken_ply
     assert page.is_visible("#scan-table td.plaus")  # the tiny model carries a shape model
     shown = page.inner_text(f"tr[data-name='{order[0]['name']}'] td.plaus")
-    assert float(shown) == pytest.approx(d2[0], rel=0.5)  # compact: 2 or 3 digits
+    assert float(shown) == pytest.approx(energy[0], rel=0.5)  # compact: 2 or 3 digits
     open_scan(page, order[0]["name"])
     page.wait_for_function("document.querySelector('#shape-note').textContent"
-                           f".startsWith('shape d2 {shown} (higher')")
+                           f".startsWith('plausibility {shown} (shape')")
 
 
 def test_annotate_a_scan_in_chromium(page_on, capsys):

@@ -18,7 +18,7 @@ from semkp.inference.keypoints import extract_keypoints, resolve_method
 from semkp.inference.metrics import KeypointError
 from semkp.scan import CATTLE
 from semkp.shape import DecoderSettings, ShapeDecoder, ShapeModel, decode_scan
-from semkp.shape.decode import Candidates, search
+from semkp.shape.decode import HEAT_EPS, Candidates, configuration_energy, search
 from semkp.shape.fit import choose_settings, read_annotation_folder
 from semkp.shape.model import mirror, similarity_align
 
@@ -127,6 +127,27 @@ def test_the_shape_term_rejects_a_hotter_look_alike(model):
     assert np.linalg.norm(both.keypoints - COW, axis=1).max() < 0.02
     assert not both.placed.any() and both.d2 < alone.d2
     assert (both.index[both.index >= 0] < len(pts)).all()
+
+
+def test_the_plausibility_is_the_decoded_configurations_energy(model):
+    """Energy = sum_j -log heat of the chosen point + weight * d2 / 2, by hand; an
+    argmax configuration scored by ShapeDecoder.score the same way."""
+    heat, pts, decoy = cloud_with_heat()
+    s = DecoderSettings(weight=1.0)
+    d = decode_scan(heat, pts, model, s)
+    assert not d.placed.any()
+    chosen = heat.numpy()[d.index, np.arange(6)].astype(np.float64)
+    assert d.energy == pytest.approx(-np.log(chosen).sum() + 0.5 * model.d2(d.keypoints), rel=1e-6)
+    assert d.d2 == pytest.approx(model.d2(d.keypoints), rel=1e-9)
+    # the argmax takes the decoy (heat 0.95) for the front leg: hotter, but no animal
+    kp = extract_keypoints(heat[None], pts[None], "argmax")[0].numpy().astype(np.float64)
+    peak = heat.numpy().max(0).astype(np.float64)
+    energy, d2 = ShapeDecoder(model, s).score(kp, peak)
+    assert d2 == pytest.approx(model.d2(kp), rel=1e-9)
+    assert energy == pytest.approx(-np.log(peak).sum() + 0.5 * d2, rel=1e-9)
+    assert energy > d.energy  # the decoder's answer is the more plausible one
+    # heat at or below HEAT_EPS is charged as HEAT_EPS (the energy stays finite)
+    assert configuration_energy(np.zeros(6), 0.0, s) == pytest.approx(-6 * np.log(HEAT_EPS))
 
 
 def test_a_keypoint_without_heat_support_is_placed_from_the_others(model):

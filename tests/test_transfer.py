@@ -13,7 +13,7 @@ from semkp.errors import SemkpError
 from semkp.synthetic.config import load_preset, parse_config
 from semkp.synthetic.params import sample_animal
 from semkp.transfer.collections import BY_NAME, FACTORS, REFERENCE, collection_config, pick
-from semkp.transfer.run import main, parse_args, run
+from semkp.transfer.run import _load_raw, main, parse_args, run
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +88,15 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     again = run([str(tiny_ckpt["ckpt"])], ["tiny"], "hip_height_up,far_side", n=2, preset="tiny",
                 out=tmp_path, cache_dir=tiny_ckpt["cache"], log=lambda s: None)
     assert json.dumps(again["scores"], default=float) == json.dumps(res["scores"], default=float)
+    flags = res["union_flags"]["tiny"]
+    assert {"auroc_plausibility", "auroc_shape_d2", "auroc_peak_heat"} <= set(flags)
+    assert res["union_flags_8cm"]["tiny"]["limit_cm"] == 8.0
+    # raw scores from before the plausibility was the decoder's energy (no shape_d2) are
+    # scored again, not read back as energies
+    z = dict(np.load(tmp_path / "raw/tiny.npz"))
+    old = {k: v for k, v in z.items() if not k.endswith("__shape_d2")}
+    np.savez_compressed(tmp_path / "raw/tiny.npz", **old)
+    assert _load_raw(tmp_path / "raw/tiny.npz", pick("hip_height_up,far_side")) is None
 
 
 @pytest.fixture(scope="module")

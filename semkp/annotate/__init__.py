@@ -2,7 +2,7 @@
 
 A local web app over a folder in the original layout (ROOT/clouds/*.ply,
 ROOT/annotations/*.csv): a list of the scans with their state and, with a model, their
-lowest keypoint confidence and, with a shape model, their keypoints' plausibility (d2)
+lowest keypoint confidence and, with a shape model, their keypoints' plausibility (the shape decoder's energy)
 (a review queue, least sure or least plausible first); the open scan named in the URL
 (#scan=NAME); a WebGL view of the cloud (three.js, vendored under static/vendor/three)
 coloured by camera, height or predicted heat; keypoints placed by clicking the cloud,

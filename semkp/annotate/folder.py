@@ -284,7 +284,7 @@ class ScanFolder:
         sort=doubt is the review queue: scans with a prediction by their lowest keypoint
         confidence, least sure first, then the rest by name. sort=plausibility is the
         other review queue, for a model with a shape model: scans by their keypoints'
-        d2 under it, least like an animal (highest d2) first, then the rest (no
+        energy under its decoder, least like a hot animal (highest) first, then the rest (no
         prediction yet, or a checkpoint without a shape model) by name. sort=state:
         broken, neither, predicted, annotated (what needs work first), then by name."""
         if sort not in SORT_KEYS:
@@ -309,7 +309,7 @@ class ScanFolder:
     def prediction(self, name: str) -> dict:
         """The model's keypoints and confidences for the scan (computed now if needed):
         {keypoints (m) [x, y, z], confidence (m), low_confidence (m) bools, has_heat,
-        source, method, plausibility (d2 under the shape model, None without one),
+        source, method, plausibility (the shape decoder's energy, None without one),
         placed (m) bools: keypoints the shape decoder placed from the others}."""
         pred = self._prediction(name)
         conf = np.asarray(pred["confidence"], dtype=np.float64)

@@ -12,9 +12,9 @@ key)` ({keypoints (m, 3) metres, confidence (m,), plausibility, placed (m,) bool
 method, heat (n, m) uint8 or None, error, source}). `key` is the PLY's (mtime_ns, size):
 a cloud that changes is predicted again.
 
-`plausibility` is the keypoint configuration's squared Mahalanobis distance d2 under the
-checkpoint's keypoint shape model (semkp.shape; higher: less like an animal), None when
-the checkpoint (or the file) has none; `placed` marks the keypoints the shape decoder put
+`plausibility` is the keypoint configuration's energy under the checkpoint's shape
+decoder (semkp.shape: -log heat + weight * d2 / 2; higher: less like a hot animal), None
+when the checkpoint (or the file) has none; `placed` marks the keypoints the shape decoder put
 where the others say because their heat had no support. The review queue sorts by the
 first and the page marks the second: both point at a prediction to check by eye.
 """
@@ -51,7 +51,7 @@ def quantize_heat(heat: np.ndarray) -> np.ndarray:
 
 
 def plausibility_value(d2) -> float | None:
-    """A prediction's d2 as the API carries it: a float rounded to 4 decimals (as
+    """A prediction's plausibility (energy) as the API carries it: a float rounded to 4 decimals (as
     predict's JSON), None when there is none or it is not finite (JSON has no inf, and a
     row without a number sorts with those that have no shape model)."""
     if d2 is None or isinstance(d2, bool) or not isinstance(d2, (int, float, np.number)):

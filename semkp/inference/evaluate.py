@@ -19,8 +19,9 @@ Numbers (errors in cm, Euclidean, predicted vs manual keypoint):
              threshold unless low_confidence= is given, else 0.6): the share of keypoints
              flagged, and of the keypoints with error > 10 cm, the share flagged.
   scan flags: with a keypoint shape model in the checkpoint (semkp.shape), the AUROC of
-             the decoded configuration's plausibility (its d2 under the shape model) as
-             a flag of scans with RMSE > 10 cm, beside that of the lowest peak heat.
+             the decoded configuration's plausibility (its energy under the shape
+             decoder) as a flag of scans with RMSE > 10 cm, beside those of its d2 under
+             the shape model alone and of the lowest peak heat.
 Every keypoint extraction (argmax, refined, and shape when the checkpoint carries a
 shape model) is measured on every run; `method` (auto: shape if there is one, else
 refined) picks the one the main table, the per-scan ranking and the pictures use.
@@ -71,7 +72,8 @@ def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
 
     Returns errors {method: (m,) cm} and predicted {method: (m, 3) m} for every method of
     methods_of(decoder), confidence (m,), heat_mse (the scan's mean squared heat error),
-    and with a decoder plausibility (the decoded configuration's d2) and placed (m,).
+    and with a decoder plausibility (the decoded configuration's energy), shape_d2 (its
+    d2 under the shape model) and placed (m,).
     """
     h, p = heat[None].float(), points[None].float()
     out = {"errors": {}, "predicted": {}}
@@ -79,7 +81,7 @@ def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
         if method == "shape":
             d = decoder.decode(h, p, radius)[0]
             kp = torch.from_numpy(d.keypoints).to(p)
-            out["plausibility"], out["placed"] = float(d.d2), d.placed
+            out["plausibility"], out["shape_d2"], out["placed"] = float(d.energy), float(d.d2), d.placed
         else:
             kp = extract_keypoints(h, p, method, radius)[0]
         out["predicted"][method] = kp.cpu().numpy()
@@ -102,15 +104,18 @@ def item_metrics(predictor: Predictor, item: dict, rows: np.ndarray, radius: flo
 
 
 def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.ndarray | None,
-               limit_cm: float = BAD_SCAN_CM) -> dict:
-    """How well a per-scan score flags scans with RMSE > limit_cm: AUROC of the shape
-    model's d2 (plausibility; higher = flagged) and of the lowest peak heat (1 - min
+               limit_cm: float = BAD_SCAN_CM, shape_d2: np.ndarray | None = None) -> dict:
+    """How well a per-scan score flags scans with RMSE > limit_cm: AUROC of the
+    plausibility (the decoded configuration's energy; higher = flagged), of its d2 under
+    the shape model alone (shape_d2, when given) and of the lowest peak heat (1 - min
     confidence over the keypoints). per_scan_rmse (S,) cm, conf (S, m)."""
     bad = np.asarray(per_scan_rmse) > limit_cm
     out = {"limit_cm": float(limit_cm), "n_scans": int(bad.size), "n_bad": int(bad.sum()),
            "auroc_peak_heat": auroc(1.0 - np.asarray(conf).min(1), bad)}
     if plausibility is not None:
         out["auroc_plausibility"] = auroc(np.asarray(plausibility, np.float64), bad)
+    if shape_d2 is not None:
+        out["auroc_shape_d2"] = auroc(np.asarray(shape_d2, np.float64), bad)
     return out
 
 
@@ -120,7 +125,9 @@ def scan_flags_line(flags: dict, where: str = "") -> str:
     line = (f"Scans with RMSE > {flags['limit_cm']:g} cm{where}: {flags['n_bad']} of "
             f"{flags['n_scans']}; AUROC as their flag: lowest peak heat {f(flags['auroc_peak_heat'])}")
     if "auroc_plausibility" in flags:
-        line += f", shape-model plausibility (d2) {f(flags['auroc_plausibility'])}"
+        line += f", plausibility (decoder energy) {f(flags['auroc_plausibility'])}"
+    if "auroc_shape_d2" in flags:
+        line += f", shape d2 alone {f(flags['auroc_shape_d2'])}"
     return line + "."
 
 
@@ -298,7 +305,9 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
     summary["uncertainty"]["low_confidence_source"] = source
     extraction = {m_: summarize(errs[m_], conf, mse, names, pck_cm)["overall"] for m_ in methods}
     per_scan_rmse = np.sqrt(np.mean(errs[method] ** 2, axis=1))
-    plaus = np.array([r["plausibility"] for r in rows]) if predictor.decoder is not None else None
+    has = predictor.decoder is not None
+    plaus = np.array([r["plausibility"] for r in rows]) if has else None
+    d2 = np.array([r["shape_d2"] for r in rows]) if has else None
     order = np.argsort(per_scan_rmse, kind="stable")
     k = max(0, min(int(n_render), len(rows)))
     best, worst = order[:k].tolist(), order[::-1][:k].tolist()
@@ -307,7 +316,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         "failed": failed, "method": method, "radius_m": float(radius),
         "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
         "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
-        "scan_flags": scan_flags(per_scan_rmse, conf, plaus),
+        "scan_flags": scan_flags(per_scan_rmse, conf, plaus, shape_d2=d2),
     }
     md = markdown({**summary, "scan_flags": result["scan_flags"]}, extraction, method, pck_cm,
                   len(rows), title)
@@ -338,13 +347,13 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
     with io.atomic_path(out_dir / "metrics.md") as t:
         t.write_text(md)
     header = ["scan", "heat_mse", "rmse_cm"] + [f"{m_}_err_cm_{n}" for m_ in methods for n in names] \
-        + [f"confidence_{n}" for n in names] + (["plausibility"] if plaus is not None else [])
+        + [f"confidence_{n}" for n in names] + (["plausibility", "shape_d2"] if plaus is not None else [])
     lines = [",".join(header)]
     for i, r in enumerate(rows):
         vals = [r["name"], f"{r['heat_mse']:.6g}", f"{per_scan_rmse[i]:.4f}"]
         vals += [f"{v:.4f}" for m_ in methods for v in r["errors"][m_]]
         vals += [f"{v:.4f}" for v in r["confidence"]]
-        vals += [f"{plaus[i]:.4f}"] if plaus is not None else []
+        vals += [f"{plaus[i]:.4f}", f"{d2[i]:.4f}"] if plaus is not None else []
         lines.append(",".join(vals))
     with io.atomic_path(out_dir / "per_scan.csv") as t:
         t.write_text("\n".join(lines) + "\n")

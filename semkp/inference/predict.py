@@ -16,8 +16,9 @@ Per scan NAME, written to `out` (default: INPUT_FOLDER/predictions):
                support); with tta=K > 1 also spread_cm (how far the K views' answers
                scatter). Per scan: method (the extraction used; method=auto, the
                default, is `shape` when the checkpoint carries a keypoint shape model,
-               else `refined`) and plausibility (the configuration's d2 under that shape
-               model: higher is less like an animal; null without one)
+               else `refined`), plausibility (the configuration's energy under that
+               shape model's decoder, -log heat + weight * d2 / 2: higher is less like
+               a hot animal; null without one) and shape_d2 (its d2 alone)
     NAME.ply   every point of the input scan, coloured by predicted heat (each point in
                its hottest keypoint's colour, blended from grey by that heat; a point
                the model did not see, in a subsampled scan, takes the heat of its
@@ -140,7 +141,8 @@ class ScanPrediction:
     spread: np.ndarray | None = None   # (m,) metres, the tta views' spread (tta > 1)
     tta: int = 1
     method: str = "refined"            # the extraction used (method=auto resolved)
-    plausibility: float | None = None  # d2 under the checkpoint's shape model (None: none)
+    plausibility: float | None = None  # the decoder's energy of the keypoints (None: no shape model)
+    shape_d2: float | None = None      # their d2 under the shape model alone (None: none)
     placed: np.ndarray | None = None   # (m,) bool: placed from the others (method shape)
 
 
@@ -162,6 +164,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "n_points_written": int(p.points.shape[0]),
             "method": p.method, "radius_m": float(radius) if p.method in ("refined", "shape") else None,
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
+            "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
             "low_confidence_threshold": float(threshold),
             "low_confidence_source": threshold_source, "tta": int(p.tta),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
@@ -235,7 +238,8 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
                           keypoints=r["keypoints"], confidence=r["confidence"], peak=peak,
                           n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0,
                           spread=r["spread"], tta=r["k"], method=r["method"],
-                          plausibility=r["plausibility"], placed=r["placed"])
+                          plausibility=r["plausibility"], shape_d2=r.get("shape_d2"),
+                          placed=r["placed"])
 
 
 @dataclass

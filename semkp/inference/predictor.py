@@ -160,18 +160,23 @@ class Predictor:
     def keypoints_of(self, heat: torch.Tensor, points: torch.Tensor, method: str = "auto",
                      radius: float = DEFAULT_RADIUS) -> dict:
         """heat (1, n, m), points (1, n, 3) -> dict: keypoints (m, 3), method (the one
-        used), plausibility (the configuration's d2 under the shape model, higher is
-        less plausible; None without one) and placed (m,) bool (keypoints placed from
-        the others by the shape decoder)."""
+        used), plausibility (the configuration's energy under the shape decoder,
+        semkp.shape.decode: -log heat + weight * d2 / 2, higher is less plausible; None
+        without a shape model), shape_d2 (its d2 under the shape model alone; None
+        without one) and placed (m,) bool (keypoints placed from the others by the
+        shape decoder)."""
         method = self.method_of(method)
         m = heat.shape[-1]
         if method == "shape":
             d = self.decoder.decode(heat, points, radius)[0]
             return {"keypoints": d.keypoints.astype(np.float32), "method": method,
-                    "plausibility": float(d.d2), "placed": d.placed.copy()}
+                    "plausibility": float(d.energy), "shape_d2": float(d.d2),
+                    "placed": d.placed.copy()}
         kp = extract_keypoints(heat, points, method, radius)[0].float().cpu().numpy()
-        plaus = None if self.decoder is None else float(self.decoder.model.d2(kp.astype(np.float64)))
-        return {"keypoints": kp, "method": method, "plausibility": plaus,
+        energy = d2 = None
+        if self.decoder is not None:
+            energy, d2 = self.decoder.score(kp, confidence(heat)[0].double().cpu().numpy())
+        return {"keypoints": kp, "method": method, "plausibility": energy, "shape_d2": d2,
                 "placed": np.zeros(m, dtype=bool)}
 
     @torch.inference_mode()

@@ -6,11 +6,11 @@ decoder that uses it.
   permutation. Fitted on annotations (`fit`).
 - `decode`: the exact minimum of -log heat + weight * d2 / 2 over heat modes per keypoint
   (branch and bound), a keypoint without heat support placed from the others, then the
-  sub-point refinement; the chosen configuration's d2 is the scan's plausibility.
+  sub-point refinement; the chosen configuration's energy is the scan's plausibility.
 - `fit`: fitting from annotations (a training split, a folder of CSVs) and choosing the
   decoder's weight on validation scans.
 """
-from semkp.shape.decode import Decoded, DecoderSettings, ShapeDecoder, decode_scan
+from semkp.shape.decode import Decoded, DecoderSettings, ShapeDecoder, configuration_energy, decode_scan
 from semkp.shape.model import ShapeModel
 
-__all__ = ["Decoded", "DecoderSettings", "ShapeDecoder", "ShapeModel", "decode_scan"]
+__all__ = ["Decoded", "DecoderSettings", "ShapeDecoder", "ShapeModel", "configuration_energy", "decode_scan"]

@@ -2,7 +2,8 @@
 
     heat (n, m) in [0, 1], points (n, 3) metres, a ShapeModel
       -> keypoints (m, 3) metres, the chosen points, which keypoints were placed from the
-         others, and the configuration's plausibility (d2 under the shape model)
+         others, the configuration's d2 under the shape model, and its energy (the
+         scan's plausibility: higher is less plausible)
 
 1. Candidates: per keypoint, the modes of its heat: among its `top_points` hottest
    points, those with no hotter point within `nms_radius` (local maxima, not the flanks
@@ -18,6 +19,11 @@
    stops when the bound of the next one exceeds the best energy found. The result is the
    exact minimum over all candidate combinations (branch and bound on a sorted list),
    not a descent from the argmax.
+3. Plausibility of a scan: the energy of its decoded configuration. It is high when the
+   animal's shape is unusual (d2) or when the decoder had to give up heat to make an
+   animal (a weaker mode chosen, a keypoint placed), where d2 alone sees only the
+   first (measured as a flag of bad scans in docs/shape.md). `configuration_energy`
+   scores a configuration that was not searched (argmax, refined) the same way.
 """
 from __future__ import annotations
 
@@ -238,6 +244,14 @@ def _score(codes: np.ndarray, lower: np.ndarray, cands: Candidates, model: Shape
     return lower + float(s.weight) * 0.5 * d2, X, d2
 
 
+def configuration_energy(heat_at: np.ndarray, d2: float, s: DecoderSettings) -> float:
+    """The decoder's energy of a configuration that was not searched (argmax, refined):
+    heat_at (m,) the heat each keypoint's point has in its channel (the peak heat for
+    argmax), d2 its shape term. sum_j -log max(heat_j, HEAT_EPS) + weight * d2 / 2."""
+    h = np.maximum(np.asarray(heat_at, np.float64), HEAT_EPS)
+    return float(-np.log(np.minimum(h, 1.0)).sum() + float(s.weight) * 0.5 * float(d2))
+
+
 def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
                 settings: DecoderSettings) -> Decoded:
     """heat (n, m), points (n, 3) of one scan -> Decoded."""
@@ -265,6 +279,13 @@ class ShapeDecoder:
         """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) on points' device."""
         out = np.stack([d.keypoints for d in self.decode(heat, points, radius)])
         return torch.from_numpy(out).to(device=points.device, dtype=points.dtype)
+
+    def score(self, keypoints: np.ndarray, heat_at: np.ndarray) -> tuple[float, float]:
+        """(energy, d2) of a configuration another extraction chose: keypoints (m, 3)
+        metres, heat_at (m,) the heat of each keypoint's point (argmax and refined: the
+        peak heat). Comparable with Decoded.energy / Decoded.d2."""
+        d2 = float(self.model.d2(np.asarray(keypoints, np.float64)))
+        return configuration_energy(heat_at, d2, self.settings), d2
 
     def to_meta(self) -> dict:
         return {"model": self.model.to_meta(), "settings": self.settings.to_meta()}

@@ -58,10 +58,11 @@ def markdown(res: dict) -> str:
         for f in factors:
             pk = per[f["name"]][best_m]["per_keypoint_cm"]
             out.append(f"| {f['name']} | " + " | ".join(_f(pk[n], 1) for n in names) + " |")
-        flags = res.get("union_flags", {}).get(label)
-        if flags:
-            out += ["", scan_flags_line(flags, f" (by `{flags['method']}`) over the "
-                                               "out-of-distribution collections")]
+        for key in ("union_flags", "union_flags_8cm"):
+            flags = res.get(key, {}).get(label)
+            if flags:
+                out += ["", scan_flags_line(flags, f" (by `{flags['method']}`) over the "
+                                                   "out-of-distribution collections")]
     out.append("")
     return "\n".join(out)
 

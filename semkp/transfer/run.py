@@ -51,8 +51,8 @@ def ensure_collections(factors: Sequence[Factor], preset: str, n: int, cache_dir
 
 def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.03) -> dict:
     """Every scan of `folder` through the model as semkp.inference.evaluate scores it ->
-    {errors: {method: (S, m) cm}, confidence (S, m), plausibility (S,) or None, placed
-    (S, m) or None, scans [names]}."""
+    {errors: {method: (S, m) cm}, confidence (S, m), plausibility (S,) (the decoder's
+    energy) or None, shape_d2 (S,) or None, placed (S, m) or None, scans [names]}."""
     from semkp.data import ScanDataset, find_scans
     from semkp.inference.evaluate import item_metrics, methods_of
     from semkp.inference import input_rows
@@ -73,6 +73,7 @@ def score_collection(predictor, folder: Path, seed: int = 0, radius: float = 0.0
     return {"errors": {m: np.stack([r["errors"][m] for r in rows]) for m in methods},
             "confidence": np.stack([r["confidence"] for r in rows]),
             "plausibility": np.array([r["plausibility"] for r in rows]) if has else None,
+            "shape_d2": np.array([r["shape_d2"] for r in rows]) if has else None,
             "placed": np.stack([r["placed"] for r in rows]) if has else None,
             "scans": [r["name"] for r in rows]}
 
@@ -88,7 +89,7 @@ def summarize(scores: dict, names: Sequence[str]) -> dict:
             "per_keypoint_cm": {n: float(np.sqrt(np.mean(e[:, j] ** 2))) for j, n in enumerate(names)},
             "far_share": float((e > FAR_CM).mean()),
             "scan_flags": scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), scores["confidence"],
-                                     scores["plausibility"]),
+                                     scores["plausibility"], shape_d2=scores["shape_d2"]),
         }
     return out
 
@@ -101,6 +102,7 @@ def _save_raw(path: Path, per_factor: dict) -> None:
         arrays[f"{fname}__confidence"] = s["confidence"]
         if s["plausibility"] is not None:
             arrays[f"{fname}__plausibility"] = s["plausibility"]
+            arrays[f"{fname}__shape_d2"] = s["shape_d2"]
             arrays[f"{fname}__placed"] = s["placed"]
     path.parent.mkdir(parents=True, exist_ok=True)
     with io.atomic_path(path) as tmp:
@@ -117,10 +119,14 @@ def _load_raw(path: Path, factors: Sequence[Factor]) -> dict | None:
         errs = {k.split("__")[2]: z[k] for k in z.files if k.startswith(f"{f.name}__errors__")}
         if not errs:
             return None
-        pl = f"{f.name}__plausibility"
+        pl, d2 = f"{f.name}__plausibility", f"{f.name}__shape_d2"
+        if pl in z.files and d2 not in z.files:
+            return None  # written when the plausibility was d2 alone: score it again
+        has = pl in z.files
         out[f.name] = {"errors": errs, "confidence": z[f"{f.name}__confidence"],
-                       "plausibility": z[pl] if pl in z.files else None,
-                       "placed": z[f"{f.name}__placed"] if pl in z.files else None}
+                       "plausibility": z[pl] if has else None,
+                       "shape_d2": z[d2] if has else None,
+                       "placed": z[f"{f.name}__placed"] if has else None}
     return out
 
 
@@ -173,6 +179,9 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         results["scores"][label] = per
         raw_all[label] = raw
     results["union_flags"] = union_flags(raw_all, chosen)
+    # at 10 cm a checkpoint has a handful of bad scans of ~500; 8 cm has several times
+    # as many, so the two AUROCs together say how much one scan moves the first
+    results["union_flags_8cm"] = union_flags(raw_all, chosen, limit_cm=8.0)
     write_report(results, out)
     return results
 
@@ -191,7 +200,7 @@ def _shown_path(path: Path) -> str:
         return str(Path(*path.parts[-3:]))
 
 
-def union_flags(raw_all: dict, factors: Sequence[Factor]) -> dict:
+def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None = None) -> dict:
     """Per checkpoint, the scan flags (semkp.inference.evaluate.scan_flags) pooled over every
     out-of-distribution collection (all but the reference), with the scans' RMSE by
     the default extraction (shape where there is one, else refined)."""
@@ -204,9 +213,12 @@ def union_flags(raw_all: dict, factors: Sequence[Factor]) -> dict:
         method = "shape" if "shape" in ood[0]["errors"] else "refined"
         e = np.concatenate([s["errors"][method] for s in ood])
         conf = np.concatenate([s["confidence"] for s in ood])
-        pl = (np.concatenate([s["plausibility"] for s in ood])
-              if ood[0]["plausibility"] is not None else None)
-        out[label] = {"method": method, **scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), conf, pl)}
+        has = ood[0]["plausibility"] is not None
+        pl = np.concatenate([s["plausibility"] for s in ood]) if has else None
+        d2 = np.concatenate([s["shape_d2"] for s in ood]) if has else None
+        kw = {} if limit_cm is None else {"limit_cm": limit_cm}
+        out[label] = {"method": method, **scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), conf, pl,
+                                                     shape_d2=d2, **kw)}
     return out
 
 

@@ -262,7 +262,7 @@ function shapeNote(pred, kps) {
   const box = $('shape-note');
   const lines = [];
   if (pred && has(pred.plausibility)) {
-    lines.push(`shape d2 ${fmtD2(pred.plausibility)} (higher: less like an animal)`);
+    lines.push(`plausibility ${fmtD2(pred.plausibility)} (shape decoder's energy; higher: less like a hot animal)`);
   }
   const placed = pred ? kps.filter((k, j) => pred.placed[j]).map((k) => k.name) : [];
   if (placed.length) {
