@@ -43,7 +43,7 @@ def test_default_herd_fills_the_rig_ranges(g):
         margin = g.animal.clip_margin * (hi - lo)
         assert v.min() >= lo - margin - 1e-12 and v.max() <= hi + margin + 1e-12, name
     pitch = np.array([a.neck_pitch for a in animals])
-    assert pitch.min() < -28 and pitch.max() > 38   # raised heads: -30..+40 degrees
+    assert pitch.min() < -38 and pitch.max() > 38   # raised and lowered heads: -40..+40 degrees
     assert all(a.belly_sag >= 0 for a in animals)
 
 

@@ -39,8 +39,8 @@ animal:                 # shape: [mean, low, high]; a normal of sd spread * (hig
 posture:                # uniform in +-value unless said otherwise
   leg_swing: 17.5       # each leg fore/aft from vertical
   leg_spread: 0.05      # lateral foot displacement
-  neck_pitch: 35.0      # around neck_pitch_center: -30..+40, raised heads included (v3: +-30)
-  neck_pitch_center: 5.0
+  neck_pitch: 40.0      # -40..+40: raised and lowered heads (v3 +-30; v4 until 2026-12-21 -30..+40)
+  neck_pitch_center: 0.0
   neck_yaw: 10.0
   yaw: 15.0             # whole animal; reduced until the trunk fits the race
   lateral_offset: 0.05  # from the race centre line (also limited by the race)

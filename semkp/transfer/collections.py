@@ -95,7 +95,8 @@ FACTORS: tuple[Factor, ...] = (
     Factor("head_raised", "posture", "neck pitched up 30-40 deg (head ~15-25 cm above the neck base; "
            "beyond v3's training range, inside v4's -30..+40)",
            _set(posture__neck_pitch=5.0, posture__neck_pitch_center=35.0)),
-    Factor("head_lowered", "posture", "neck pitched down 30-40 deg (beyond v3's and v4's -30)",
+    Factor("head_lowered", "posture", "neck pitched down 30-40 deg (beyond v3's and v4's -30; "
+           "inside the default's -40..+40 since 2026-12-21)",
            _set(posture__neck_pitch=5.0, posture__neck_pitch_center=-35.0)),
     Factor("yaw_10", "posture", "whole body yawed 8-12 deg (the race permitting)",
            _set(posture__yaw=2.0, posture__yaw_center=10.0)),

@@ -94,8 +94,20 @@ def summarize(scores: dict, names: Sequence[str]) -> dict:
     return out
 
 
-def _save_raw(path: Path, per_factor: dict) -> None:
-    arrays = {}
+def raw_key(predictor, folders: dict[str, Path]) -> str:
+    """What a checkpoint's raw scores were computed from, as one JSON string: the
+    checkpoint file's sha256 and each collection's data digest (its cache folder's name).
+    A raw file whose key differs (another file under the same label, a preset that moved)
+    is scored again rather than read back."""
+    import hashlib
+    sha = hashlib.sha256(Path(predictor.path).read_bytes()).hexdigest() if predictor.path else None
+    return json.dumps({"checkpoint_sha256": sha,
+                       "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}},
+                      sort_keys=True)
+
+
+def _save_raw(path: Path, per_factor: dict, key: str) -> None:
+    arrays = {"__key__": np.array(key)}
     for fname, s in per_factor.items():
         for m, e in s["errors"].items():
             arrays[f"{fname}__errors__{m}"] = e
@@ -110,10 +122,14 @@ def _save_raw(path: Path, per_factor: dict) -> None:
             np.savez_compressed(fh, **arrays)
 
 
-def _load_raw(path: Path, factors: Sequence[Factor]) -> dict | None:
+def _load_raw(path: Path, factors: Sequence[Factor], key: str | None = None) -> dict | None:
+    """The raw scores in `path`, or None when they must be computed (no file, another
+    key: raw_key, a factor missing, written before shape_d2 was kept)."""
     if not path.is_file():
         return None
     z = np.load(path)
+    if key is not None and ("__key__" not in z.files or str(z["__key__"]) != key):
+        return None
     out = {}
     for f in factors:
         errs = {k.split("__")[2]: z[k] for k in z.files if k.startswith(f"{f.name}__errors__")}
@@ -159,13 +175,14 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     for ckpt, label in zip(ckpts, labels):
         predictor = load_model(ckpt, device)
         raw_path = out / "raw" / f"{label}.npz"
-        raw = _load_raw(raw_path, chosen)
+        key = raw_key(predictor, {f.name: folders[f.name] for f in chosen})
+        raw = _load_raw(raw_path, chosen, key)
         if raw is None:
             raw = {}
             for f in chosen:
                 log(f"transfer: {label} on {f.name}")
                 raw[f.name] = score_collection(predictor, folders[f.name], seed)
-            _save_raw(raw_path, raw)
+            _save_raw(raw_path, raw, key)
         names = list(predictor.schema.names)
         per = {f.name: summarize(raw[f.name], names) for f in chosen}
         ref = per[REFERENCE]
