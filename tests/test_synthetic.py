@@ -119,13 +119,17 @@ def test_side_cameras_keep_their_half_of_the_race(cohort):
         assert (past < coll.rig.depth_clamp_margin + 0.03).all()
         # the upper rows look down by upper_pitch: their plane leans with the axis, past
         # the centre above the height z_c where the axis crosses it (top of the back, a
-        # raised head) and short of it below; 6 cm for the build's 1 deg / 1 cm per axis
+        # raised head) and short of it below; 6 cm for the build's 1 deg / 1 cm per axis.
+        # Checked on the points past the centre: on the own side, far along the race, a
+        # camera's oblique view puts its plane a few cm off this section's line, and
+        # the exact test of that plane is the one in the camera frame above
         upper = np.isin(s.camera, [i for r in ("right_upper", "left_upper") for i in LAYOUT.rows[r]])
         past = -LAYOUT.side(s.camera[upper]) * (p[upper, 0] - g.rig.race_center_x)
         z = p[upper, 2]
         pitch = np.radians(g.rig.upper_pitch)
         z_c = g.rig.upper_z - g.rig.side_x * np.tan(pitch)
-        assert (past < (z - z_c) * np.tan(pitch + np.radians(3)) + 0.06).all()
+        over = past > 0
+        assert (past[over] < (z[over] - z_c) * np.tan(pitch + np.radians(3)) + 0.06).all()
         assert (past[z < z_c - 0.05] < 0.03).all()
 
 

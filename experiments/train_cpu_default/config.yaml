@@ -4,7 +4,7 @@ sweep_epochs:
   long: 150
 tags:
 - dev
-seed: 1
+seed: 42
 train: true
 test: true
 torch_threads: auto
@@ -144,8 +144,8 @@ data:
       posture:
         leg_swing: 17.5
         leg_spread: 0.05
-        neck_pitch: 35.0
-        neck_pitch_center: 5.0
+        neck_pitch: 40
+        neck_pitch_center: 0
         neck_yaw: 10.0
         yaw: 15.0
         lateral_offset: 0.05
