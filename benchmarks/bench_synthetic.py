@@ -173,24 +173,25 @@ NOTES = [
 
 EXTRA_NOTES = [
     "",
-    "## Where it stands (generator v4, measured 2026-12-21; issue 26 open)",
+    "## Where it stands (today's default: generator v4 with the neck -40..+40, measured 2026-12-21; issue 26 open)",
     "",
     "- Generator v4 draws the herd wider (spread 0.35 of each range, 10 % past its ends; "
     "v3: 0.25 and none), the hip keypoint further behind the hind-leg tops "
-    "(animal.hip_keypoint_behind 0.15; about 12 cm, the real annotation 16 cm), raised heads (neck pitch -30..+40 degrees), the crop's ends per "
+    "(animal.hip_keypoint_behind 0.15; about 12 cm, the real annotation 16 cm), raised and lowered heads (neck pitch -40..+40 degrees since 2026-12-21; -30..+40 before), the crop's ends per "
     "scan, the lower rows' threshold 15 cm past the centre and the camera rows of the "
     "real scan (conf/cameras/rig17.yaml).",
-    "- Some scans now have strays below z -0.9 m (17 of the 32 here), from the lower "
-    "rows' far-side glimpses; but the own-side share (98.6 %) is below the >= 99 % bound, "
+    "- Some scans now have strays below z -0.9 m (12 of the 32 here; 17 with v4's first default), from the lower "
+    "rows' far-side glimpses; but the own-side share (98.5 %) is below the >= 99 % bound, "
     "and the cloud now reaches further below the leg tops than the real one (1.2 % of "
-    "points more than 10 cm below them, against 0.4 % and the bound 0.2..1 %; 9.9 cm "
+    "points more than 10 cm below them, against 0.4 % and the bound 0.2..1 %; 10.0 cm "
     "from the leg tops to the 1st percentile of z against 5.4 cm and 3..9 cm). v3 met "
-    "those two bounds and had no point below -0.85 m.",
+    "those two bounds and had no point below -0.85 m. Where the points past the midline come from (40 scans of v4's test collection): the lower rows' about 146 a scan, of which 34 lie within 10 cm of the front legs along the race (the real scan: all of its 28), 31 within 10 cm of the hind legs and 81 elsewhere along the belly; the upper rows' about 141, nearly all within 15 cm below the hip and neck height or above it (the back's far side past the spine). So the body lets the lower rows see the far side along the whole belly, where the real one hides it but under the brisket, and the upper rows see more of the back's far side than the real rig. The upper rows' threshold 4 cm nearer (rig.depth_clamp_margin_upper -0.04) gave 98.75 % over 32 scans, with more redraws: not a fix on its own.",
     "- Bounding box y 1.67 m (1.46..1.88) against the real 1.68 m (v3: 1.53 in every "
     "scan); z 1.18 against 1.35 m (the real scan's head is raised more than most).",
-    "- Registration error p95 9.4 mm against the real ~7 mm.",
-    "- Speed: the whole default data set generates in 15.0 min with 2 jobs on the quiet "
-    "machine (v4, 2026-12-19; target <= 15 min); v3 took 10.9 min. One draw of an "
+    "- Registration error p95 9.5 mm against the real ~7 mm.",
+    "- Speed: the whole default data set generates in 13.5 min with 2 jobs on the quiet "
+    "machine (today's default, 2026-12-21; target <= 15 min); v4's first default took "
+    "15.0 min (2026-12-19), v3 10.9 min. One draw of an "
     "animal takes about 0.8 s of one core, but an animal whose keypoints the cameras do "
     "not see is redrawn (up to 6 draws): the scans timed above, of the `bench` collection, "
     "took 2-6 draws each, hence 3-6 s. Over the default data set it comes to 4.4 s of core "

@@ -88,7 +88,10 @@ def figure(res: dict):
         for m in per[factors[0]]:
             series.append((f"{ck['label']} / {m}", [per[f][m]["ratio"] for f in factors],
                            f"C{c % 10}", shade.get(m, 1.0)))
-    fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(factors) + 3), 4.8))
+    # the legend goes below the axes: with several checkpoints it would cover the bars
+    rows = -(-len(series) // 4)
+    fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(factors) + 3), 4.8 + 0.18 * rows),
+                           layout="constrained")
     width = 0.8 / max(1, len(series))
     x = np.arange(len(factors))
     for i, (name, vals, colour, alpha) in enumerate(series):
@@ -101,8 +104,7 @@ def figure(res: dict):
     ax.set_ylabel("RMSE / in-distribution RMSE")
     ax.set_title(f"Transfer: {res['scans_per_collection']} scans per collection "
                  f"(dashed: {HOLD_RATIO})")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
+    fig.legend(fontsize=7, ncol=min(4, len(series)), loc="outside lower center")
     return fig
 
 
