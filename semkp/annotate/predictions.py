@@ -50,14 +50,14 @@ def quantize_heat(heat: np.ndarray) -> np.ndarray:
     return np.round(np.clip(heat, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def plausibility_value(d2) -> float | None:
+def plausibility_value(value) -> float | None:
     """A prediction's plausibility (energy) as the API carries it: a float rounded to 4 decimals (as
     predict's JSON), None when there is none or it is not finite (JSON has no inf, and a
     row without a number sorts with those that have no shape model)."""
-    if d2 is None or isinstance(d2, bool) or not isinstance(d2, (int, float, np.number)):
+    if value is None or isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         return None
-    d2 = float(d2)
-    return round(d2, 4) if np.isfinite(d2) else None
+    value = float(value)
+    return round(value, 4) if np.isfinite(value) else None
 
 
 def blank(key, source: str, error: str | None = None) -> dict:

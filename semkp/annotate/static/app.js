@@ -76,7 +76,7 @@ async function refreshList() {
     }
     return [tr];
   }).flat());
-  // the shape column only where a shape model gave some row its d2
+  // the plausibility column only where a shape model gave some row one
   $('scan-table').classList.toggle('shape', scans.some((r) => has(r.plausibility)));
   $('pending').textContent = pending ? `predicting ${pending} scan(s)…` : '';
   const busy = pending || scans.some((r) => r.preprocess &&
