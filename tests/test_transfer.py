@@ -91,8 +91,6 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     flags = res["union_flags"]["tiny"]
     assert {"auroc_plausibility", "auroc_shape_d2", "auroc_peak_heat"} <= set(flags)
     assert res["union_flags_8cm"]["tiny"]["limit_cm"] == 8.0
-    # raw scores from before the plausibility was the decoder's energy (no shape_d2) are
-    # scored again, not read back as energies
     chosen = pick("hip_height_up,far_side")
     stored = str(np.load(tmp_path / "raw/tiny.npz")["__key__"])
     assert json.loads(stored)["checkpoint_sha256"] and set(json.loads(stored)["collections"]) == {
@@ -101,10 +99,12 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     # another checkpoint under the same label, or a collection whose preset moved: scored again
     moved = json.dumps({**json.loads(stored), "checkpoint_sha256": "0" * 64}, sort_keys=True)
     assert _load_raw(tmp_path / "raw/tiny.npz", chosen, moved) is None
+    # raw scores from before the plausibility was the decoder's energy (no shape_d2, no
+    # key) are scored again, not read back as energies
     z = dict(np.load(tmp_path / "raw/tiny.npz"))
-    old = {k: v for k, v in z.items() if not k.endswith("__shape_d2")}
+    old = {k: v for k, v in z.items() if not k.endswith("__shape_d2") and k != "__key__"}
     np.savez_compressed(tmp_path / "raw/tiny.npz", **old)
-    assert _load_raw(tmp_path / "raw/tiny.npz", chosen) is None
+    assert _load_raw(tmp_path / "raw/tiny.npz", chosen, stored) is None
 
 
 @pytest.fixture(scope="module")

@@ -102,6 +102,12 @@ class Decoded:
     evaluated: int
 
 
+def unary_cost(heat: np.ndarray) -> np.ndarray:
+    """-log heat, heat clipped to [HEAT_EPS, 1]: a candidate's (or a chosen point's)
+    share of the energy."""
+    return -np.log(np.clip(np.asarray(heat, np.float64), HEAT_EPS, 1.0))
+
+
 @functools.lru_cache(maxsize=4)
 def _not_earlier(t: int) -> torch.Tensor:
     """(t, t) float: +inf where j >= i (topk order: j is not hotter than i), else 0."""
@@ -166,7 +172,7 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
         keep = valid[j]
         positions.append(refined[j][keep].double().numpy())
         index.append(picks[j][keep].numpy())
-        unary.append(-np.log(np.maximum(pick_vals[j][keep].double().numpy(), HEAT_EPS)))
+        unary.append(unary_cost(pick_vals[j][keep].double().numpy()))
     return Candidates(positions, index, unary, peak=vals[0].double().numpy())
 
 
@@ -247,9 +253,8 @@ def _score(codes: np.ndarray, lower: np.ndarray, cands: Candidates, model: Shape
 def configuration_energy(heat_at: np.ndarray, d2: float, s: DecoderSettings) -> float:
     """The decoder's energy of a configuration that was not searched (argmax, refined):
     heat_at (m,) the heat each keypoint's point has in its channel (the peak heat for
-    argmax), d2 its shape term. sum_j -log max(heat_j, HEAT_EPS) + weight * d2 / 2."""
-    h = np.maximum(np.asarray(heat_at, np.float64), HEAT_EPS)
-    return float(-np.log(np.minimum(h, 1.0)).sum() + float(s.weight) * 0.5 * float(d2))
+    argmax), d2 its shape term. sum_j unary_cost(heat_j) + weight * d2 / 2."""
+    return float(unary_cost(heat_at).sum() + float(s.weight) * 0.5 * float(d2))
 
 
 def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,

@@ -122,13 +122,14 @@ def _save_raw(path: Path, per_factor: dict, key: str) -> None:
             np.savez_compressed(fh, **arrays)
 
 
-def _load_raw(path: Path, factors: Sequence[Factor], key: str | None = None) -> dict | None:
+def _load_raw(path: Path, factors: Sequence[Factor], key: str) -> dict | None:
     """The raw scores in `path`, or None when they must be computed (no file, another
-    key: raw_key, a factor missing, written before shape_d2 was kept)."""
+    key: raw_key, a factor missing). A file written before raws were keyed has no key
+    (nor shape_d2, nor the energy as its plausibility), so it is scored again too."""
     if not path.is_file():
         return None
     z = np.load(path)
-    if key is not None and ("__key__" not in z.files or str(z["__key__"]) != key):
+    if "__key__" not in z.files or str(z["__key__"]) != key:
         return None
     out = {}
     for f in factors:
@@ -136,8 +137,6 @@ def _load_raw(path: Path, factors: Sequence[Factor], key: str | None = None) -> 
         if not errs:
             return None
         pl, d2 = f"{f.name}__plausibility", f"{f.name}__shape_d2"
-        if pl in z.files and d2 not in z.files:
-            return None  # written when the plausibility was d2 alone: score it again
         has = pl in z.files
         out[f.name] = {"errors": errs, "confidence": z[f"{f.name}__confidence"],
                        "plausibility": z[pl] if has else None,
@@ -221,7 +220,8 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
     """Per checkpoint, the scan flags (semkp.inference.evaluate.scan_flags) pooled over every
     out-of-distribution collection (all but the reference), with the scans' RMSE by
     the default extraction (shape where there is one, else refined)."""
-    from semkp.inference.evaluate import scan_flags
+    from semkp.inference.evaluate import BAD_SCAN_CM, scan_flags
+    limit_cm = BAD_SCAN_CM if limit_cm is None else limit_cm
     out = {}
     for label, raw in raw_all.items():
         ood = [raw[f.name] for f in factors if f.name != REFERENCE]
@@ -233,9 +233,8 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
         has = ood[0]["plausibility"] is not None
         pl = np.concatenate([s["plausibility"] for s in ood]) if has else None
         d2 = np.concatenate([s["shape_d2"] for s in ood]) if has else None
-        kw = {} if limit_cm is None else {"limit_cm": limit_cm}
         out[label] = {"method": method, **scan_flags(np.sqrt(np.mean(e ** 2, axis=1)), conf, pl,
-                                                     shape_d2=d2, **kw)}
+                                                     limit_cm, shape_d2=d2)}
     return out
 
 
