@@ -2,21 +2,19 @@
 # Fit a checkpoint's keypoint shape decoder (semkp.shape) as training does at its end:
 # the shape model on the training split's annotations (or on annotations=DIR, a folder
 # of annotation CSVs: a user's real ones), its weight chosen on data's validation split
-# (and val_copies augmented copies of each scan, drawn through aug=, training's
-# default) with the checkpoint's own network; then written into the checkpoint's meta.
+# with the checkpoint's own network; then written into the checkpoint's meta.
 defaults:
   - keypoints: cattle
   - target: reference
   - data: synthetic
   - split: full
-  - aug: all
+  - aug: none
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
   - _self_
 
 ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pretrained`
 annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
-val_copies: 2       # augmented copies of each validation scan the weight is chosen on beside it (0: clean scans alone)
 floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6 m); null: the network's own validation error
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu

@@ -172,31 +172,6 @@ class ScanDataset(Dataset):
                 "cohort": self.cohort}
 
 
-class AugmentedCopies(Dataset):
-    """`copies` augmented versions of every scan of a ScanDataset (train=True, every
-    point): item i is copy i // n of scan i % n, drawn as epoch COPY_EPOCH + copy, a
-    stream no training epoch reaches. Used to choose the shape decoder's weight on
-    validation scans unlike the clean ones (semkp.shape.fit)."""
-
-    COPY_EPOCH = 1_000_000
-
-    def __init__(self, ds: ScanDataset, copies: int):
-        if not ds.train or ds.train_points is not None:
-            raise SemkpError("AugmentedCopies needs a ScanDataset with train=True, train_points=None")
-        if int(copies) < 0:
-            raise SemkpError(f"augmented copies = {copies}: expected >= 0")
-        self.ds, self.copies = ds, int(copies)
-
-    def __len__(self) -> int:
-        return len(self.ds) * self.copies
-
-    def __getitem__(self, i: int) -> dict:
-        n = len(self.ds)
-        item = self.ds[(self.COPY_EPOCH + i // n, i % n)]
-        item["name"] = f"{item['name']}~aug{i // n}"
-        return item
-
-
 class EpochSampler(Sampler):
     """Yields (epoch, index) for every index, shuffled by rng([seed, epoch]) if asked.
     `set_epoch` is called by Lightning at every epoch start (and by DataModule.set_epoch)."""
@@ -446,19 +421,6 @@ class KeypointDataModule(L.LightningDataModule):
         point, no augmentation, in file order (the training set's items are augmented;
         use it for val and test)."""
         return self._loader(self._dataset(name), self.eval_batch_size, None)
-
-    def augmented_loader(self, name: str, copies: int) -> DataLoader | None:
-        """A loader of `copies` augmented versions of each scan of the `name` split, through
-        this module's training augmentation with every point kept, in a fixed order
-        (AugmentedCopies); None when copies is 0 or augmentation is off."""
-        base = self._dataset(name)
-        if int(copies) <= 0 or not any(v.get("enabled") for v in self.aug.values()
-                                       if isinstance(v, Mapping)):
-            return None
-        ds = ScanDataset(base.files, train=True, aug=self.aug, target=self.target,
-                         schema=self.schema, train_points=None, seed=self.seed, cohort=name)
-        # one scan a batch: dropped cameras leave every copy its own point count
-        return self._loader(AugmentedCopies(ds, copies), 1, None)
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self._dataset("test"), self.eval_batch_size, None)

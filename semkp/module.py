@@ -73,8 +73,7 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
-                 refine_radius: float, shape_decoder: bool, meta: dict | None = None,
-                 shape_val_copies: int = 0):
+                 refine_radius: float, shape_decoder: bool, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -203,9 +202,8 @@ class KeypointModule(L.LightningModule):
         """The keypoint shape decoder of test/shape/*: the meta's (a checkpoint that
         carries one), else, with `shape_decoder` on, fitted now on the training split's
         annotations, its weight chosen on the validation split with the weights being
-        tested (Lightning has loaded the best checkpoint) and `shape_val_copies`
-        augmented copies of each validation scan (semkp.shape.fit), and put into the
-        meta, which semkp.train then writes into the checkpoint files."""
+        tested (Lightning has loaded the best checkpoint), and put into the meta, which
+        semkp.train then writes into the checkpoint files."""
         from semkp.shape import ShapeDecoder
         meta = self.hparams.get("meta")
         self.test_kp_shape.decoder = None
@@ -220,10 +218,8 @@ class KeypointModule(L.LightningModule):
             return  # switched off, or no validation split to choose its weight on
         from semkp.shape.fit import fit_decoder
         try:
-            copies = dm.augmented_loader("val", int(self.hparams.get("shape_val_copies", 0) or 0))
             decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
-                                          dm.schema.flip_permutation, self.device,
-                                          augmented_loader=copies)
+                                          dm.schema.flip_permutation, self.device)
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)
             return

@@ -130,32 +130,6 @@ def test_train_items_fixed_size_and_seeded(root):
     assert np.all(a["target"][kpi[ok], np.flatnonzero(ok)] == 1.0)
 
 
-def test_augmented_copies_of_the_validation_scans(root):
-    """Every validation scan `copies` times through the training augmentation, every
-    point kept, the same draw each time, and none of them a training epoch's draw."""
-    dm = make_dm(root)
-    loader = dm.augmented_loader("val", 2)
-    val = dm.datasets["val"]
-    assert len(loader.dataset) == 2 * len(val) and loader.batch_size == 1
-    first, again = loader.dataset[0], loader.dataset[0]
-    assert np.array_equal(first["points"], again["points"])
-    assert first["name"] == val[0]["name"] + "~aug0"
-    assert loader.dataset[len(val)]["name"] == val[0]["name"] + "~aug1"
-    assert not np.array_equal(first["points"], loader.dataset[len(val)]["points"])
-    clean = val[0]
-    assert first["points"].shape[0] <= clean["points"].shape[0]  # every point (less dropped cameras)
-    assert not np.allclose(first["keypoints"], clean["keypoints"])  # moved with the cloud
-    train_like = D.ScanDataset(val.files, train=True, aug=ALL, target=REF, train_points=None, seed=7)
-    assert not np.array_equal(first["points"], train_like[(0, 0)]["points"])
-    # nothing to draw: no copies, or augmentation off
-    assert dm.augmented_loader("val", 0) is None
-    assert make_dm(root, aug=None).augmented_loader("val", 2) is None
-    with pytest.raises(SemkpError, match="train=True, train_points=None"):
-        D.AugmentedCopies(val, 2)
-    with pytest.raises(SemkpError, match="augmented copies = -1"):
-        D.AugmentedCopies(train_like, -1)
-
-
 def test_train_pads_by_repetition(root):
     files = D.find_scans(root / "train")
     ds = D.ScanDataset(files, train=True, aug=None, target=REF, train_points=300)

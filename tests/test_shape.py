@@ -215,22 +215,6 @@ def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     assert fixed.floor == 0.03
 
 
-def test_augmented_copies_can_ask_for_the_prior_the_clean_scans_do_not():
-    """Clean validation scans whose heat is right choose weight 0; pooled with copies
-    whose heat has a hotter look-alike, the weakest weight as good as the best is > 0.
-    The floor is still the network's error on the clean scans alone."""
-    clean = [cloud_with_heat(decoy_heat=0.0, seed=s)[:2] + (COW,) for s in range(3)]
-    copies = [cloud_with_heat(seed=s)[:2] + (COW,) for s in range(10, 16)]
-    kw = dict(weights=(0.0, 0.3, 1.0), missing_heats=(1e-3,))
-    _, alone, rep_alone = choose_settings(herd(), PERM, clean, **kw)
-    m_pooled, pooled, rep = choose_settings(herd(), PERM, clean, augmented=copies, **kw)
-    assert alone.weight == 0.0 and pooled.weight > 0
-    assert rep["n_val_scans"] == 3 and rep["n_augmented_scans"] == 6
-    assert rep["floor"] == rep_alone["floor"] == m_pooled.floor
-    assert rep["val_rmse_cm_clean"] == pytest.approx(rep_alone["val_rmse_cm"])
-    assert rep["val_rmse_cm"]["w=0,missing=0.001"] > rep["val_rmse_cm"]["w=1,missing=0.001"]
-
-
 def test_decoder_meta_round_trip_and_method_resolution(model):
     dec = ShapeDecoder(model, DecoderSettings(weight=0.3))
     back = ShapeDecoder.from_meta(json.loads(json.dumps(dec.to_meta())))
@@ -279,8 +263,6 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     from semkp.inference.predict import predict_path
     fit = read_checkpoint(tiny_ckpt["ckpt"])["hyper_parameters"]["meta"]["shape_decoder_fit"]
     assert fit["n_val_scans"] >= 1 and len(fit["val_rmse_cm"]) == 1 + 5 * 4  # w=0 once, 5 x 4
-    # chosen beside augmented copies of the validation scans (model.shape_val_copies: 2)
-    assert fit["n_augmented_scans"] == 2 * fit["n_val_scans"]
     assert "test/shape/kp_rmse" in tiny_ckpt["metrics"]
     p = load_model(tiny_ckpt["ckpt"])
     assert p.decoder is not None and p.method_of("auto") == "shape"

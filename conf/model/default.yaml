@@ -7,5 +7,4 @@ log_cloud: true             # ... and the cloud coloured by predicted heat (MESH
 pck_cm: [5.0, 10.0]
 refine_radius: 0.03          # metres: test/refined/* uses semkp.inference.keypoints' refined extraction (as evaluate)
 shape_decoder: true         # fit the keypoint shape model when testing (semkp.shape): test/shape/*, stored in the checkpoints
-shape_val_copies: 2         # its weight is chosen on the validation scans and this many augmented copies of each (0: clean scans alone)
 scheduler_interval: epoch   # the LR schedule steps per epoch (optim T_max: epochs) or per step (T_max: steps)

@@ -3,23 +3,14 @@
 - `configurations_of(files)`: the annotated keypoints (N, m, 3) of preprocessed scans;
 - `read_annotation_folder(folder)`: of a folder of annotation CSVs (a user's real ones),
   skipping unreadable files with one line each;
-- `choose_settings(configurations, perm, scans, augmented)`: the shape model's floor (the
-  network's own error on the validation scans) and the decoder's `weight` and
-  `missing_heat` (the smallest weight whose RMSE on the validation scans, pooled with
-  their augmented copies, is within TOLERANCE of the best one: the shape term only as
-  strong as those scans ask for; at it, the cheapest placement within TOLERANCE).
+- `choose_settings(configurations, perm, scans)`: the shape model's floor (the network's
+  own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
+  smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
+  term only as strong as the validation scans ask for; at it, the cheapest placement
+  within TOLERANCE).
   Never a test set.
 - `fit_decoder(...)`: both, for a network and a data module (training's last step, and
   `python -m semkp.shape` for an existing checkpoint).
-
-Why augmented copies (VAL_COPIES): clean validation scans look like the training scans,
-where each heat map's own peak is usually right, so on them alone the prior seldom
-earns its keep and the rule chose weight 0 (no shape term at all) for two of four
-models on 27 scans; but the decoder is for scans unlike the training ones. The training
-augmentation (calibration noise, dropped cameras, scale, shears) is the method's own
-model of how rigs and animals differ, so copies drawn through it ask for the prior as
-much as such scans need it, and they also charge it where it pulls a sheared or
-rescaled animal towards the training herd.
 """
 from __future__ import annotations
 
@@ -43,9 +34,6 @@ MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: The weakest weight (and at it the cheapest placement) within this share of the best
 #: validation RMSE is chosen.
 TOLERANCE = 0.01
-#: Augmented copies of each validation scan the weight is chosen on beside the scan
-#: itself (the training augmentation; 0: the clean validation scans alone).
-VAL_COPIES = 2
 #: The floor (the shape model's isotropic sd, in the mean shape's unit) from the network's
 #: own error on the validation scans, clipped to this range.
 FLOOR_RANGE = (0.01, 0.08)
@@ -85,61 +73,48 @@ def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
 def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterable[tuple],
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
-                    tolerance: float = TOLERANCE, augmented: Iterable[tuple] = ()):
+                    tolerance: float = TOLERANCE):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
     scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres) of the
-    validation split; augmented: the same for augmented copies of them (may be empty).
-    `floor` None: the network's own error, the RMS per coordinate of the refined
-    keypoints on the clean validation scans over the herd's size (a keypoint off by the
+    validation split. `floor` None: the network's own error, the RMS per coordinate of
+    the refined keypoints on these scans over the herd's size (a keypoint off by the
     network's usual error costs no more than the herd's spread says), clipped to
-    FLOOR_RANGE. Then every (weight, missing_heat) is scored on the clean and augmented
-    scans together; the chosen one is the weakest weight whose RMSE is within
-    `tolerance` of the best, with the cheapest placement that stays within it.
-    Returns (ShapeModel, DecoderSettings, report)."""
+    FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
+    weakest weight whose validation RMSE is within `tolerance` of the best, with the
+    cheapest placement that stays within it. Returns (ShapeModel, DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
-
-    def candidates_of(items):
-        cands, truth = [], []
-        for heat, points, keypoints in items:
-            cands.append(find_candidates(heat, points, base))
-            truth.append(np.asarray(keypoints, np.float64))
-        return cands, truth
-
-    cands, truth = candidates_of(scans)
+    cands, truth = [], []
+    for heat, points, keypoints in scans:
+        cands.append(find_candidates(heat, points, base))
+        truth.append(np.asarray(keypoints, np.float64))
     if not cands:
         raise SemkpError("shape decoder: no validation scans to choose its weight on")
-    aug_cands, aug_truth = candidates_of(augmented)
-    n_clean = len(cands)
+    truth = np.stack(truth)
     size = float(np.median(np.linalg.norm(configurations - configurations.mean(1, keepdims=True), axis=(1, 2))))
     refined = np.stack([np.stack([c.positions[j][0] for j in range(len(c.positions))]) for c in cands])
-    net_sd = float(np.sqrt(np.mean((refined - np.stack(truth)) ** 2)))   # metres per coordinate
+    net_sd = float(np.sqrt(np.mean((refined - truth) ** 2)))           # metres per coordinate
     if floor is None:
         floor = float(np.clip(net_sd / size, *FLOOR_RANGE))
     model = ShapeModel.fit(configurations, flip_permutation, floor=floor)
-    cands, truth = cands + aug_cands, np.stack(truth + aug_truth)
-    table, clean = {}, {}
+    table = {}
     for w in weights:
         for mh in (missing_heats if w > 0 else missing_heats[:1]):
             s = replace(base, weight=float(w), missing_heat=float(mh))
             pred = np.stack([search(c, model, s).keypoints for c in cands])
             table[(float(w), float(mh))] = rmse_cm(pred, truth)
-            clean[(float(w), float(mh))] = rmse_cm(pred[:n_clean], truth[:n_clean])
     best = min(table.values())
-    # the smallest weight these scans cannot tell from the best (a stronger prior than
-    # they ask for pulls unusual animals towards the training herd: head_lowered's
-    # neck 5 -> 23 cm at weight 0.3); at it, the cheapest placement they allow
+    # the smallest weight validation cannot tell from the best (a stronger prior than
+    # validation asks for pulls unusual animals towards the training herd: head_lowered's
+    # neck 5 -> 23 cm at weight 0.3); at it, the cheapest placement validation allows
     # (complete scans seldom place; a keypoint whose cameras are missing is placed)
     ok = [(w, mh) for (w, mh), r in table.items() if r <= best * (1.0 + tolerance)]
     w_min = min(w for w, _ in ok)
     chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
-    key = lambda w, mh: f"w={w:g},missing={mh:g}"
-    report = {"n_val_scans": n_clean, "n_augmented_scans": len(aug_cands), "floor": model.floor,
-              "network_sd_m": net_sd,
-              "val_rmse_cm": {key(w, mh): r for (w, mh), r in table.items()},
-              "val_rmse_cm_clean": {key(w, mh): r for (w, mh), r in clean.items()},
+    report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
+              "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
               "n_fit": model.n_fit}
     return model, settings, report
@@ -167,13 +142,9 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -
 
 
 def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
-                device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
-                augmented_loader=None):
+                device="cpu", floor: float | None = None, base: DecoderSettings | None = None):
     """The shape model of the training split's annotations and the decoder settings
-    chosen on the validation loader's scans (and the augmented copies of
-    `augmented_loader`, when given) -> (ShapeDecoder, report dict)."""
-    augmented = heats_of(net, augmented_loader, device) if augmented_loader is not None else ()
+    chosen on the validation loader's scans -> (ShapeDecoder, report dict)."""
     model, settings, report = choose_settings(configurations_of(train_files), flip_permutation,
-                                              heats_of(net, val_loader, device), base, floor,
-                                              augmented=augmented)
+                                              heats_of(net, val_loader, device), base, floor)
     return ShapeDecoder(model, settings), report

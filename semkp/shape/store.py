@@ -42,11 +42,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     if not dm.files.get("val"):
         raise SemkpError("the data has no validation split to choose the decoder's weight on")
     floor = cfg.get("floor")
-    copies = dm.augmented_loader("val", int(cfg.get("val_copies", 0) or 0))
     model, settings, report = choose_settings(
         configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device),
-        floor=None if floor in (None, "", "null") else float(floor),
-        augmented=heats_of(predictor.net, copies, predictor.device) if copies is not None else ())
+        floor=None if floor in (None, "", "null") else float(floor))
     report.update(fitted_on=source)
     decoder = ShapeDecoder(model, settings)
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
@@ -56,7 +54,6 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}; validation RMSE "
-            f"({report['n_val_scans']} scans, {report['n_augmented_scans']} augmented copies) "
             f"{report['val_rmse_cm']}; floor {model.floor:.4f}; written to {predictor.path}")
 
 

@@ -71,9 +71,7 @@ def _fit_line(fit) -> str:
     if not fit:
         return ""
     return (f" (weight {fit.get('weight')}, missing heat {_f(fit.get('missing_heat'), 3)}, "
-            f"chosen on {fit.get('n_val_scans')} validation scans"
-            + (f" and {fit['n_augmented_scans']} augmented copies" if fit.get("n_augmented_scans") else "")
-            + ")")
+            f"chosen on {fit.get('n_val_scans')} validation scans)")
 
 
 def figure(res: dict):
