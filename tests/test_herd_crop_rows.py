@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from semkp.cameras import CameraLayout
+from semkp.errors import SemkpError
 from semkp.scan import CATTLE
 from semkp.synthetic import draw_collection, load_preset, parse_config
 from semkp.synthetic.body import build_body
@@ -45,6 +46,34 @@ def test_default_herd_fills_the_rig_ranges(g):
     pitch = np.array([a.neck_pitch for a in animals])
     assert pitch.min() < -38 and pitch.max() > 38   # raised and lowered heads: -40..+40 degrees
     assert all(a.belly_sag >= 0 for a in animals)
+
+
+def test_a_walk_couples_the_legs_swings_and_costs_no_draw_without_it(g):
+    """posture.gait_coupling 1: the four swings of one walk (lateral sequence), so each
+    pair (fore, hind) swings in antiphase and within the range; 0 (the default): the
+    legs drawn on their own from the same random stream as before the option existed."""
+    import dataclasses
+    walk = dataclasses.replace(g.posture, gait_coupling=1.0)
+    for seed in range(20):
+        a = np.array(sample_animal(np.random.default_rng(seed), g.animal, walk).leg_swing)
+        # LEGS = right_rear, right_front, left_front, left_rear
+        assert a[1] == pytest.approx(-a[2], abs=1e-9) and a[0] == pytest.approx(-a[3], abs=1e-9)
+        assert np.abs(a).max() <= g.posture.leg_swing + 1e-9
+        # a quarter stride between hind and fore of one side: sin^2 + cos^2
+        assert a[3] ** 2 + a[2] ** 2 == pytest.approx(g.posture.leg_swing ** 2)
+    # the default leaves it out of the digest (its cache folder stays) and draws the
+    # swings as independent uniforms, the first draws of the posture
+    from semkp.synthetic.config import parse_config
+    d = g.to_dict()
+    assert "gait_coupling" not in d["posture"] and g.posture.gait_coupling == 0.0
+    assert parse_config({**d, "posture": {**d["posture"], "gait_coupling": 0.0}}).digest() == g.digest()
+    assert parse_config({**d, "posture": {**d["posture"], "gait_coupling": 1.0}}).digest() != g.digest()
+    rng = np.random.default_rng(5)
+    a = sample_animal(rng, g.animal, g.posture)
+    b = sample_animal(np.random.default_rng(5), g.animal, walk)
+    assert a.leg_swing != b.leg_swing and a.hip_height == b.hip_height  # the herd's draws before it
+    with pytest.raises(SemkpError, match="gait_coupling must be in"):
+        parse_config({**d, "posture": {**d["posture"], "gait_coupling": 1.5}})
 
 
 def test_hip_keypoint_rule_moves_only_the_hip(g):

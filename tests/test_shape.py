@@ -129,6 +129,22 @@ def test_the_shape_term_rejects_a_hotter_look_alike(model):
     assert (both.index[both.index >= 0] < len(pts)).all()
 
 
+def test_weight_zero_decodes_a_plateau_peak_as_refined(model):
+    """A peak shared by several points (KPConv gives every point of a grid cell the same
+    heat): the first mode is the plateau's first row, as torch.argmax takes it, so with
+    weight 0 the decoder returns exactly `refined`'s keypoints."""
+    heat, pts, _ = cloud_with_heat(decoy_heat=0.0)
+    rng = np.random.default_rng(3)
+    for j in range(6):  # ten far-apart rows tie at each channel's peak value
+        rows = rng.choice(np.arange(10, len(pts)), 10, replace=False)
+        heat[rows, j] = heat[:, j].max()
+        assert int((heat[:, j] == heat[:, j].max()).sum()) >= 10
+    got = decode_scan(heat, pts, model, DecoderSettings(weight=0.0, missing_heat=1e-4))
+    want = extract_keypoints(heat[None], pts[None], "refined")[0].numpy()
+    np.testing.assert_allclose(got.keypoints, want, atol=1e-6)
+    assert list(got.index) == heat.argmax(0).tolist()
+
+
 def test_the_plausibility_is_the_decoded_configurations_energy(model):
     """Energy = sum_j -log heat of the chosen point + weight * d2 / 2, by hand; an
     argmax configuration scored by ShapeDecoder.score the same way."""

@@ -99,6 +99,11 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     # another checkpoint under the same label, or a collection whose preset moved: scored again
     moved = json.dumps({**json.loads(stored), "checkpoint_sha256": "0" * 64}, sort_keys=True)
     assert _load_raw(tmp_path / "raw/tiny.npz", chosen, moved) is None
+    # ... and so are scores of an earlier decoder (one that decodes the same heat otherwise)
+    from semkp.shape.decode import DECODER_VERSION
+    assert json.loads(stored)["decoder_version"] == DECODER_VERSION
+    older = json.dumps({**json.loads(stored), "decoder_version": DECODER_VERSION - 1}, sort_keys=True)
+    assert _load_raw(tmp_path / "raw/tiny.npz", chosen, older) is None
     # raw scores from before the plausibility was the decoder's energy (no shape_d2, no
     # key) are scored again, not read back as energies
     z = dict(np.load(tmp_path / "raw/tiny.npz"))

@@ -45,6 +45,7 @@ posture:                # uniform in +-value unless said otherwise
   yaw: 15.0             # whole animal; reduced until the trunk fits the race
   lateral_offset: 0.05  # from the race centre line (also limited by the race)
   forward_offset: 0.08  # along the race
+  gait_coupling: 0.0    # 0: each leg's swing drawn on its own; 1: the four swings of one walk (lateral sequence)
 
 rig:
   race_center_x: 0.85   # the real scans' frame: race centre line at x 0.85

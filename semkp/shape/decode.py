@@ -37,8 +37,16 @@ import torch
 from semkp.errors import SemkpError
 from semkp.shape.model import ShapeModel
 
+#: Bumped whenever a change makes the decoder return other keypoints for the same heat
+#: (scores kept on disk, the transfer benchmark's raw files, are keyed by it). 2: equal
+#: heats ordered by row and a ball's points kept by exact distances, so that weight 0
+#: decodes exactly as `refined` (2026-12-22; KPConv's heats have plateaus and sparse balls).
+DECODER_VERSION = 2
 #: Heat below this counts as this (the unary -log heat stays finite).
 HEAT_EPS = 1e-4
+#: m^2 added to the squared refinement radius when the fast distances shortlist a ball's
+#: points (well above their float32 error); the exact test then decides.
+BALL_SLACK = 1e-5
 #: Configurations scored at once in the branch-and-bound search.
 CHUNK = 4096
 
@@ -120,7 +128,18 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     p = points.float()
     n, m = h.shape
     t = min(int(s.top_points), n)
+    # the t hottest points, equal heats in the order of their rows: KPConv's
+    # nearest-neighbour upsampling gives every point of a grid cell the same heat, so a
+    # peak is a plateau, and its first row is the one torch.argmax, and so `refined`,
+    # centres its ball on; topk orders ties arbitrarily, so without this the first mode
+    # could sit elsewhere on the plateau and weight 0 would not decode as refined. Two
+    # sorts of the t rows (by row, then stably by heat); a full stable sort of the n
+    # points instead costs ~13 ms a scan.
     vals, rows = torch.topk(h, t, dim=0)                                   # (t, m)
+    rows, by_row = torch.sort(rows, dim=0)
+    vals = torch.gather(vals, 0, by_row)
+    vals, by_heat = torch.sort(vals, dim=0, descending=True, stable=True)
+    rows = torch.gather(rows, 0, by_heat)
     pos = p[rows]                                                          # (t, m, 3)
     # a mode is a local maximum: no hotter point within nms_radius. Any point hotter than
     # one of the t hottest is itself among them, so the test within them is exact.
@@ -155,13 +174,19 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     chan = cols.repeat_interleave(picks.shape[1])
     centre = p[flat]                                                       # (mK, 3)
     # |c|^2 - 2 c.p + |p|^2 as one matrix product of [c, 1, |c|^2] and [-2 p, |p|^2, 1]:
-    # in float32 its error (~1e-7 m^2) moves the 3 cm ball's edge by micrometres, and it
-    # is ~10x faster than differences
+    # ~10x faster than differences, but in float32 its error (~1e-7 m^2) can put a point
+    # that lies micrometres from the 3 cm ball's edge on the other side of it than
+    # `refined` puts it, and with a dozen points in a ball (KPConv's sparse cells) one
+    # point moves the mean by millimetres. So it only shortlists the pairs within the
+    # ball plus that error; those are kept by the exact differences `refined` uses.
     c_aug = torch.cat([centre, torch.ones(len(centre), 1), centre.square().sum(1, keepdim=True)], 1)
     p_aug = torch.cat([p * -2.0, p.square().sum(1, keepdim=True), torch.ones(n, 1)], 1)
     d2 = c_aug @ p_aug.T                                                   # (mK, n)
     # a ball holds a few hundred of the n points: sum over those pairs only
-    ci, pi = torch.nonzero(d2 <= float(s.radius) ** 2, as_tuple=True)
+    ball2 = float(s.radius) ** 2
+    ci, pi = torch.nonzero(d2 <= ball2 + BALL_SLACK, as_tuple=True)
+    inside = (p[pi] - centre[ci]).square().sum(-1) <= ball2
+    ci, pi = ci[inside], pi[inside]
     w = h[pi, chan[ci]]
     tot = torch.zeros(len(centre), dtype=h.dtype).index_add_(0, ci, w)
     acc = torch.zeros(len(centre), 3, dtype=p.dtype).index_add_(0, ci, w.unsqueeze(1) * p[pi])

@@ -154,9 +154,11 @@ def draw_collection(g: GeneratorConfig, cohort: str, k: int = 0) -> Collection:
     animal = dataclasses.replace(
         a, hump_probability=float(np.clip(a.hump_probability + hump, 0.0, 1.0)),
         tail_probability=float(np.clip(a.tail_probability + tail, 0.0, 1.0)), **sizes)
+    # every range rescaled (the gait's coupling is not a range: kept, and drawing nothing
+    # for it keeps the collections of configs without it as they were)
     pf = {f.name: getattr(g.posture, f.name) * _lognormal(rng, c.posture_scale)
-          for f in dataclasses.fields(PostureRanges)}
-    posture = PostureRanges(**pf)
+          for f in dataclasses.fields(PostureRanges) if f.name != "gait_coupling"}
+    posture = PostureRanges(**pf, gait_coupling=g.posture.gait_coupling)
     # The crew sets the lower rows for the herd at hand: they follow its mean leg-top
     # height (a share lower_z_follow of its change). A translation of the design moves
     # every pose of the camera alike (perturb adds to t), so the draws above stand.

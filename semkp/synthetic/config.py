@@ -65,6 +65,10 @@ class PostureRanges:
     neck_pitch_center: float = 0.0   # degrees, + raises the head
     yaw_center: float = 0.0          # degrees, + turns the head toward +x
     lateral_center: float = 0.0      # metres, + towards +x
+    # 0: each leg's swing drawn on its own; 1: the four swings of one walk (the lateral
+    # sequence, a random moment of the stride; semkp.synthetic.params.WALK_PHASE);
+    # between: a blend. Not a range: no collection rescales it
+    gait_coupling: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -324,6 +328,7 @@ def _validate(g: GeneratorConfig) -> None:
     for f in fields(PostureRanges):
         if not f.name.endswith("_center"):
             _check(getattr(g.posture, f.name) >= 0, f"posture.{f.name} must be >= 0")
+    _check(0.0 <= g.posture.gait_coupling <= 1.0, "posture.gait_coupling must be in [0, 1]")
     r, s, fl = g.rig, g.sensor, g.filter
     _check(r.race_width > 0.3, "rig.race_width must exceed 0.3 m")
     _check(r.side_x > r.race_width / 2, "rig.side_x must place the cameras outside the race")

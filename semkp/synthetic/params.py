@@ -17,6 +17,10 @@ LEGS = ("right_rear", "right_front", "left_front", "left_rear")
 LEG_SIDE = np.array([-1.0, -1.0, 1.0, 1.0])       # sign of x of each leg
 LEG_FRONT = np.array([False, True, True, False])  # fore legs
 LEG_MIRROR = (3, 2, 1, 0)
+#: Each leg's moment in the stride of a walk (fractions of the stride, LEGS order): the
+#: lateral sequence of a walking cow, left hind, left fore, right hind, right fore, a
+#: quarter stride apart, so the two fore legs swing in antiphase, as do the two hind legs.
+WALK_PHASE = np.array([0.5, 0.75, 0.25, 0.0])
 
 MIN_LEG_SHARE = 0.30  # belly line at least this share of the hip height above the floor
 
@@ -94,10 +98,14 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
     hump = float(rng.uniform(*shape.hump_height)) if has_hump else 0.0
     has_tail = bool(rng.random() < shape.tail_probability)
     u = lambda half, n=None: rng.uniform(-half, half, n)
+    swing = u(posture.leg_swing, 4)
+    if posture.gait_coupling > 0:  # one draw more only then: other configs' streams stay
+        walk = posture.leg_swing * np.sin(2.0 * np.pi * (rng.random() + WALK_PHASE))
+        swing = (1.0 - posture.gait_coupling) * swing + posture.gait_coupling * walk
     return AnimalParams(
         withers_height=size["hip_height"] * withers_ratio + hump, belly_sag=belly_sag,
         hump_height=hump, has_tail=has_tail,
-        leg_swing=tuple(float(v) for v in u(posture.leg_swing, 4)),
+        leg_swing=tuple(float(v) for v in swing),
         leg_spread=tuple(float(v) for v in u(posture.leg_spread, 4)),
         neck_pitch=posture.neck_pitch_center + float(u(posture.neck_pitch)),
         neck_yaw=float(u(posture.neck_yaw)),

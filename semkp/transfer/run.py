@@ -96,12 +96,14 @@ def summarize(scores: dict, names: Sequence[str]) -> dict:
 
 def raw_key(predictor, folders: dict[str, Path]) -> str:
     """What a checkpoint's raw scores were computed from, as one JSON string: the
-    checkpoint file's sha256 and each collection's data digest (its cache folder's name).
-    A raw file whose key differs (another file under the same label, a preset that moved)
-    is scored again rather than read back."""
+    checkpoint file's sha256, each collection's data digest (its cache folder's name)
+    and the shape decoder's version (semkp.shape.decode.DECODER_VERSION). A raw file
+    whose key differs (another file under the same label, a preset that moved, a
+    decoder that now decodes otherwise) is scored again rather than read back."""
     import hashlib
+    from semkp.shape.decode import DECODER_VERSION
     sha = hashlib.sha256(Path(predictor.path).read_bytes()).hexdigest() if predictor.path else None
-    return json.dumps({"checkpoint_sha256": sha,
+    return json.dumps({"checkpoint_sha256": sha, "decoder_version": DECODER_VERSION,
                        "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}},
                       sort_keys=True)
 
