@@ -66,13 +66,12 @@ def training_keypoints(ckpt: str = "pretrained") -> np.ndarray:
 
 def main(argv) -> int:
     import pickle
+    from stretch_discrimination import stretch
     opts = dict(a.split("=", 1) for a in argv[1:])
     d = pickle.loads(open(argv[0], "rb").read())
     T = np.stack([t for _, t in d["scans"]["in_distribution"]])
     K = training_keypoints()
-    stretched = T.copy()
-    stretched[:, [1, 4], 1] -= 0.12
-    stretched[:, [0, 5], 1] += 0.12
+    stretched = stretch(T, 0.12)
     c = T.mean(1, keepdims=True)
     larger = (T - c) * 1.2 + c
     print(f"the default model: truth {np.median(d['model'].d2(T)):.1f}, stretched "

@@ -23,7 +23,16 @@ from semkp.inference.uncertainty import auroc
 from semkp.scan import CATTLE
 from semkp.shape import ShapeModel
 
-FORE, HIND = [1, 4], [0, 5]
+FORE, HIND = [1, 4], [0, 5]   # the cattle schema's fore and hind leg tops
+
+
+def stretch(X: np.ndarray, shift: float) -> np.ndarray:
+    """Configurations (N, m, 3) m with the fore leg tops `shift` m ahead (-y) and the
+    hind ones `shift` m behind (+y): the leg base 2 * shift longer."""
+    S = np.array(X, dtype=np.float64)
+    S[:, FORE, 1] -= shift
+    S[:, HIND, 1] += shift
+    return S
 
 
 def annotations(folder: Path, n: int) -> np.ndarray:
@@ -42,10 +51,7 @@ def main(argv) -> int:
         K = annotations(root / "train", int(o.get("n_train", 120)))
         T = annotations(root / "test", int(o.get("n_test", 40)))
         model = ShapeModel.fit(K, CATTLE.flip_permutation, floor=floor)
-        S = T.copy()
-        S[:, FORE, 1] -= shift
-        S[:, HIND, 1] += shift
-        a, b = model.d2(T), model.d2(S)
+        a, b = model.d2(T), model.d2(stretch(T, shift))
         base = np.linalg.norm(K[:, FORE].mean(1) - K[:, HIND].mean(1), axis=1)
         fy = K[:, 1, 1] - K[:, 4, 1]
         score = auroc(np.concatenate([a, b]), np.r_[np.zeros(len(a), bool), np.ones(len(b), bool)])

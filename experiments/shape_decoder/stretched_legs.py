@@ -22,8 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from semkp.shape.decode import Candidates, search
-
-FRONT, REAR = (1, 4), (0, 5)   # the cattle schema: right/left front and rear leg tops
+from stretch_discrimination import FORE as FRONT, HIND as REAR
 
 
 def with_lookalikes(c: Candidates, shift: float, hotter: float) -> Candidates:
@@ -59,7 +58,7 @@ def main(argv) -> int:
         cells = []
         for w in weights:
             X = np.stack([search(c, model, replace(S, weight=w)).keypoints for c in bad])
-            legs = list(FRONT + REAR)
+            legs = FRONT + REAR
             back = np.all(np.linalg.norm(X[:, legs] - first[:, legs], axis=-1) < 0.05, axis=1)
             cells.append(f"{r(X, T):.2f} ({100 * back.mean():.0f} %)")
         print(f"| {name} | {r(first, T):.2f} | {r(clean, T):.2f} | {r(ref_bad, T):.2f} | "
