@@ -9,7 +9,7 @@ from semkp import io
 from semkp.cameras import CameraLayout
 from semkp.errors import SemkpError
 from semkp.scan import CATTLE
-from semkp.scan_stats import scan_stats, summarize
+from semkp.scan_stats import KeypointRoles, midline_x, scan_stats, summarize
 
 LAYOUT = CameraLayout.default()
 
@@ -53,6 +53,32 @@ def test_own_side_counts_points_across_the_midline():
     pts[:10, 0] = 0.9            # 10 of the right camera's points beyond the midline
     s = scan_stats(pts, cam, kp, CATTLE, LAYOUT)
     assert s["own_side"] == pytest.approx(1 - 10 / 1000)
+
+
+def test_midline_runs_through_the_leg_pairs_midpoints():
+    roles = KeypointRoles.of(CATTLE)
+    assert roles.leg_pairs == ((5, 0), (4, 1))
+    kp = np.zeros((6, 3))
+    kp[[1, 4], :2] = [[0.6, 0.0], [1.0, 0.0]]      # fore pair: mid-point x 0.8 at y 0
+    kp[[0, 5], :2] = [[0.7, 1.0], [1.1, 1.0]]      # hind pair: mid-point x 0.9 at y 1
+    assert midline_x(kp, roles, np.array([-0.5, 0.0, 0.5, 1.0])) == pytest.approx([0.75, 0.8, 0.85, 0.9])
+
+
+def test_own_side_follows_a_yawed_animal():
+    """Each camera also sees the back 5 cm short of the spine; the whole scan turned
+    10 degrees about z: every point is still on its camera's side of the animal's
+    midline, where one x for the scan would count the back's ends across it."""
+    pts, cam, kp = two_flanks()
+    pts[:, 0] = np.where(np.arange(len(pts)) % 2 == 0, pts[:, 0], np.where(cam == 3, 0.80, 0.90))
+    a = np.radians(10.0)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    c = np.array([0.85, 0.25, 0.0])
+    turn = lambda X: (X - c) @ R.T + c
+    s = scan_stats(turn(pts), cam, turn(kp), CATTLE, LAYOUT)
+    assert s["own_side"] == 1.0
+    x_single = 0.5 * (turn(kp)[[4, 5], 0].mean() + turn(kp)[[0, 1], 0].mean())
+    side = np.where(cam == 3, -1.0, 1.0)
+    assert np.mean(side * (turn(pts)[:, 0] - x_single) > 0) < 0.9
 
 
 def test_far_side_glimpses_and_deep_strays_are_counted():

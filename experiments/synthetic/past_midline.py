@@ -5,7 +5,7 @@
 COHORT_DIR: a cohort in the original layout (clouds/*.ply with camera labels,
 annotations/*.csv); default: today's default data set's test cohort in the synthetic
 cache. The midline is the one the own-side share uses (semkp.scan_stats.midline_x:
-mid-way between the left and right leg tops, one x per scan). Prints, for the lower and
+the line through the mid-points of the fore and hind leg-top pairs). Prints, for the lower and
 the upper rows, the share of their points past it, how far past (cm) and at what z (m).
 """
 from __future__ import annotations
@@ -44,7 +44,7 @@ def main(argv) -> int:
         side[known] = layout.side(cam[known])
         row = np.full(len(cam), -1, np.int64)
         row[known] = layout.row(cam[known])
-        across = side * (P[:, 0] - midline_x(kp, roles))   # < 0: past the midline
+        across = side * (P[:, 0] - midline_x(kp, roles, P[:, 1]))   # < 0: past the midline
         for r in (0, 1):
             sel = (row == r) & (side != 0)
             total[r] += int(sel.sum())
