@@ -103,7 +103,7 @@ TABLE = [
     ("below_low_z", "points below z = -0.75 m", "%", "0.1 %", ""),
     ("ahead_of_neck", "points more than 20 cm ahead of the neck keypoint", "%", "0.0 %", "<= 0.3 %"),
     ("behind_hip", "points more than 20 cm behind the hip keypoint", "%", "0.1 %", "<= 0.5 %"),
-    ("own_side", "side cameras' points on their camera's side of the midline", "%", "99.5 %", ">= 99 %"),
+    ("own_side", "side cameras' points on their camera's side of the animal's midline", "%", "99.5 %", ">= 99 %"),
     ("lower_z_min", "lowest z seen by the lower side cameras", "m", "-0.69 m", ""),
     ("lower_z_max", "highest z seen by the lower side cameras", "m", "-0.06 m", ""),
     ("far_glimpses", "lower rows' points below z -0.75 m past the midline, per scan", "",

@@ -30,7 +30,7 @@ ROWS = [
     ("below_low_z", "points below z = -0.75 m", "%"),
     ("ahead_of_neck", "points more than 20 cm ahead of the neck (along -y)", "%"),
     ("behind_hip", "points more than 20 cm behind the hip (along +y)", "%"),
-    ("own_side", "side cameras' points on their camera's side of the midline", "%"),
+    ("own_side", "side cameras' points on their camera's side of the animal's midline", "%"),
     ("lower_z_min", "lowest z seen by the lower side cameras", "m"),
     ("lower_z_max", "highest z seen by the lower side cameras", "m"),
     ("far_glimpses", "lower rows' points below z -0.75 m past the midline (count)", ""),
