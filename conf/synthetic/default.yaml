@@ -6,7 +6,7 @@ defaults:
   - /cameras@cameras: rig17   # camera ids: the real rig's layout (conf/cameras/)
   - _self_
 
-version: 4              # bump when the generator's output changes for the same config
+version: 5              # bump when the generator's output changes for the same config (5: the neck bends at its base)
 seed: 0                 # with (cohort, animal index) it seeds every random draw
 n_points: 20000         # points per scan after filtering (random subset)
 cohorts:                # name -> number of animals; each cohort has its own calibration
@@ -18,6 +18,7 @@ animal:                 # shape: [mean, low, high]; a normal of sd spread * (hig
   spread: 0.35          # sd as a share of the range: the herd fills docs/RIG.md's ranges (v3: 0.25)
   clip_margin: 0.1      # draws reach this share of the range past low and high (v3: 0)
   hip_keypoint_behind: 0.15  # annotation rule: the hip keypoint ~12 cm behind the hind-leg tops (v3: 0.10, 7.7 cm; real 16 cm, docs/RIG.md)
+  neck_base_arc: 0.24   # the neck bends at its base and is annotated there, 22-24 cm ahead of the fore-leg tops at any head pitch (real raised head: 24 cm); v4: 0, the keypoint rode up and down the neck with the head (52 cm ahead at -40 degrees, 4 cm at +40)
   hip_height: [1.30, 1.14, 1.45]
   withers_ratio: [0.97, 0.95, 1.00]     # withers height / hip height
   body_length: [1.45, 1.30, 1.60]       # point of shoulder to pin bone

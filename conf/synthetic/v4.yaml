@@ -8,6 +8,10 @@ defaults:
   - default
   - _self_
 
+version: 4
+animal:
+  neck_base_arc: 0.0      # v4's neck: pivoting about its root (the default's bends at its base since v5)
+
 posture:
   neck_pitch: 35.0
   neck_pitch_center: 5.0

@@ -145,13 +145,23 @@ def _limb(knots: np.ndarray, radii: np.ndarray, n: int = LIMB_STATIONS):
 
 
 NECK_SECTIONS = ((0.32, 0.5), (0.25, 0.36))  # (lateral, vertical) half-extents / neck diameter, root and poll
-NECK_KEYPOINT_ARC = 0.35  # m along the neck axis from its root (0.12 m inside the trunk)
+NECK_KEYPOINT_ARC = 0.35  # m along the neck axis from its root (0.12 m inside the trunk); neck_base_arc 0
+#: With a neck base: the tube starts this far behind it along the axis (m).
+NECK_ROOT_BEHIND_BASE = 0.10
 
 
 def neck_axis(p: AnimalParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Neck root c0 (3,) (inside the trunk, below the withers' front), unit axis d (3,)
-    toward the poll, lateral unit vector (3,) and the unit 'up' of the neck's
-    sections (3,), perpendicular to d in the neck's vertical plane."""
+    """Neck root c0 (3,) (the axis point at arc 0), unit axis d (3,) toward the poll,
+    lateral unit vector (3,) and the unit 'up' of the neck's sections (3,),
+    perpendicular to d in the neck's vertical plane.
+
+    neck_base_arc 0 (generator <= 4): the neck pivots about its root, 0.12 m inside the
+    trunk below the withers' front, so raising the head swings the whole neck back over
+    the fore legs (at +40 degrees its crest rises from above the fore-leg tops).
+    neck_base_arc > 0: the neck pivots about its base, the crest point `neck_base`
+    (fixed in the trunk, where the neutral neck's crest lies that far along the axis),
+    as a real neck bends at the front of the shoulders: the root follows, inside the
+    trunk or in front of the brisket."""
     k = _landmarks(p)
     el = np.radians(NECK_BASE_ELEVATION + p.neck_pitch)
     Rz = _rot_z(np.radians(p.neck_yaw))
@@ -159,18 +169,47 @@ def neck_axis(p: AnimalParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     lateral = Rz @ np.array([1.0, 0.0, 0.0])
     up = np.cross(d, lateral)
     c0 = np.array([0.0, k["s"] + 0.12, k["W0"] - 0.5 * p.neck_diameter - 0.06])
+    if p.neck_base_arc > 0:
+        c0 = neck_base(p) - p.neck_base_arc * d - _neck_half_height(p, p.neck_base_arc) * up
     return c0, d, lateral, up
 
 
+def _neck_length(p: AnimalParams) -> float:
+    """Axis length of the neck tube from its root (the root lies 0.12 m inside the trunk
+    in the neutral pose)."""
+    return p.neck_length + 0.12
+
+
+def _neck_half_height(p: AnimalParams, arc: float) -> float:
+    """The neck section's vertical half extent (m) `arc` metres along the axis."""
+    return float(np.interp(arc, [0.0, _neck_length(p)],
+                           [NECK_SECTIONS[0][1] * p.neck_diameter, NECK_SECTIONS[1][1] * p.neck_diameter]))
+
+
+def neck_base(p: AnimalParams) -> np.ndarray:
+    """The base of the neck (3,), animal frame: the crest point `neck_base_arc` along the
+    axis of the neutral neck (pitch 0, yaw 0), whatever the head does."""
+    k = _landmarks(p)
+    el = np.radians(NECK_BASE_ELEVATION)
+    d0, up0 = np.array([0.0, -np.cos(el), np.sin(el)]), np.array([0.0, np.sin(el), np.cos(el)])
+    c0 = np.array([0.0, k["s"] + 0.12, k["W0"] - 0.5 * p.neck_diameter - 0.06])
+    return c0 + p.neck_base_arc * d0 + _neck_half_height(p, p.neck_base_arc) * up0
+
+
 def neck_and_head(p: AnimalParams):
-    """Neck and head tubes: list of (vertices, faces)."""
+    """Neck and head tubes: list of (vertices, faces). With a neck base (neck_base_arc >
+    0) the tube starts NECK_ROOT_BEHIND_BASE behind it along the axis, so a lowered
+    neck's root does not rise over the withers."""
     nd = p.neck_diameter
     el = np.radians(NECK_BASE_ELEVATION + p.neck_pitch)
     Rz = _rot_z(np.radians(p.neck_yaw))
     c0, d, lateral, _ = neck_axis(p)
-    c1 = c0 + (p.neck_length + 0.12) * d
-    neck_knots = np.stack([c0, c1])
-    neck_rad = np.array(NECK_SECTIONS) * nd
+    length = _neck_length(p)
+    start = max(0.0, p.neck_base_arc - NECK_ROOT_BEHIND_BASE) if p.neck_base_arc > 0 else 0.0
+    c1 = c0 + length * d
+    neck_knots = np.stack([c0 + start * d, c1])
+    sections = np.array(NECK_SECTIONS) * nd                      # (root, poll) x (lateral, vertical)
+    neck_rad = np.stack([sections[0] + (start / length) * (sections[1] - sections[0]), sections[1]])
     pts, rad = resample_polyline(neck_knots, neck_rad, 10)
     u, v = path_frames(pts, up=lateral)
     neck = tube(pts, u, v, rad[:, 0], rad[:, 1], 24, 2.3)
@@ -212,7 +251,8 @@ def body_mesh(p: AnimalParams) -> trimesh.Trimesh:
 def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
     """Ray origins and unit directions (6,3) whose first hits are the 6 keypoints, in
     CATTLE order: leg tops by horizontal rays from outside at the anatomical target
-    (elbow / stifle on the belly line), hip and neck by vertical rays from above."""
+    (elbow / stifle on the belly line), hip and neck by vertical rays from above (the
+    neck's base, with neck_base_arc > 0, by a ray along its crest's normal)."""
     k = _landmarks(p)
     m, at = SCHEMA.m, SCHEMA.names.index
     o, d = np.zeros((m, 3)), np.zeros((m, 3))
@@ -227,16 +267,24 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
     # (docs/RIG.md). The default 0.15 m gives ~12 cm (v3: 0.10, 7.7 cm): 0.195 (16 cm) left
     # the hip unseen (> 2 cm from the cloud after 6 draws) in 11 of 26 scans.
     o[at("hip")] = (0.0, k["yh"] + p.hip_keypoint_behind, 3.0)
-    # Neck: straight down onto the crest point NECK_KEYPOINT_ARC along the neck (the
-    # crest vertex of that section; the trunk's top if it still covers the crest).
+    # Neck, neck_base_arc 0 (generator <= 4): straight down onto the crest point
+    # NECK_KEYPOINT_ARC along the neck (the crest vertex of that section; the trunk's top
+    # if it still covers the crest). That point rides with the head: from 52 cm ahead of
+    # the fore-leg tops at pitch -40 to 4 cm at +40, where the real annotation of a
+    # raised head is 24 cm ahead ("the base of the neck", docs/RIG.md).
     c0, axis, _, up = neck_axis(p)
-    length = p.neck_length + 0.12
-    half_height = np.interp(NECK_KEYPOINT_ARC, [0.0, length],
-                            [NECK_SECTIONS[0][1] * p.neck_diameter,
-                             NECK_SECTIONS[1][1] * p.neck_diameter])
-    crest = c0 + NECK_KEYPOINT_ARC * axis + half_height * up
+    crest = c0 + NECK_KEYPOINT_ARC * axis + _neck_half_height(p, NECK_KEYPOINT_ARC) * up
     o[at("neck")] = (crest[0], crest[1], 3.0)
     d[at("hip")] = d[at("neck")] = (0.0, 0.0, -1.0)
+    if p.neck_base_arc > 0:
+        # the base of the neck, fixed in the trunk: a ray onto it along the bisector of
+        # the neutral and the actual crest normals (from above and behind for a raised
+        # head, whose neck a vertical ray would meet higher up)
+        el0 = np.radians(NECK_BASE_ELEVATION)
+        n = np.array([0.0, np.sin(el0), np.cos(el0)]) + up
+        n /= np.linalg.norm(n)
+        base = neck_base(p)
+        o[at("neck")], d[at("neck")] = base + 1.0 * n, -n
     return o, d
 
 

@@ -47,6 +47,11 @@ class AnimalRanges:
     hump_probability: float
     hump_height: tuple
     tail_probability: float
+    # 0 (generator <= 4): the neck pivots about its root inside the trunk and its
+    # keypoint rides 0.35 m along it; > 0: the neck bends at its base, the crest point
+    # this far (m) along the neutral neck's axis, and the neck keypoint is that point
+    # (docs/RIG.md: "the base of the neck"; semkp.synthetic.body.neck_base)
+    neck_base_arc: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -185,9 +190,10 @@ class GeneratorConfig:
         """Plain nested dict (JSON-able), the inverse of `parse_config`."""
         d = dataclasses.asdict(self)
         d["cohorts"] = {k: v for k, v in self.cohorts}
-        for f in fields(PostureRanges):  # optional centres at their neutral 0: left out
-            if f.default is not dataclasses.MISSING and d["posture"][f.name] == f.default:
-                del d["posture"][f.name]
+        for section, cls in (("posture", PostureRanges), ("animal", AnimalRanges)):
+            for f in fields(cls):  # optional fields at their neutral default: left out
+                if f.default is not dataclasses.MISSING and d[section][f.name] == f.default:
+                    del d[section][f.name]
         return _jsonable(d)
 
     def digest(self) -> str:
@@ -325,6 +331,8 @@ def _validate(g: GeneratorConfig) -> None:
         _check(0 <= getattr(a, p) <= 1, f"animal.{p} must be in [0, 1]")
     _check(a.spread > 0 and a.clip_margin >= 0,
            "animal.spread must be > 0 and animal.clip_margin >= 0")
+    _check(0.0 <= a.neck_base_arc <= 0.45,
+           "animal.neck_base_arc must be in [0, 0.45] m (0: the neck pivots about its root)")
     for f in fields(PostureRanges):
         if not f.name.endswith("_center"):
             _check(getattr(g.posture, f.name) >= 0, f"posture.{f.name} must be >= 0")

@@ -64,6 +64,7 @@ class AnimalParams:
     lateral_offset: float
     forward_offset: float
     hip_keypoint_behind: float = 0.10  # annotation rule: hip keypoint behind the hip joint line, m
+    neck_base_arc: float = 0.0  # > 0: the neck bends at its base (body.neck_base), the neck keypoint there
 
     def replace(self, **kw) -> "AnimalParams":
         return dataclasses.replace(self, **kw)
@@ -112,7 +113,7 @@ def sample_animal(rng: np.random.Generator, shape: AnimalRanges,
         yaw=posture.yaw_center + float(u(posture.yaw)),
         lateral_offset=posture.lateral_center + float(u(posture.lateral_offset)),
         forward_offset=float(u(posture.forward_offset)),
-        hip_keypoint_behind=shape.hip_keypoint_behind, **size)
+        hip_keypoint_behind=shape.hip_keypoint_behind, neck_base_arc=shape.neck_base_arc, **size)
 
 
 def mirror_animal(p: AnimalParams) -> AnimalParams:
