@@ -3,7 +3,7 @@ training data), score every checkpoint on it with every keypoint extraction it h
 
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
-        [n_jobs=2] [cache_dir=...]
+        [n_jobs=2] [cache_dir=...] [randomized=randomized]
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
 (ratio to the in-distribution collection, per factor) and OUT/raw/LABEL.npz (per scan and
@@ -29,14 +29,19 @@ FAR_CM = 10.0
 
 
 def ensure_collections(factors: Sequence[Factor], preset: str, n: int, cache_dir=None,
-                       n_jobs: int = 1, log: Callable = print) -> dict[str, Path]:
+                       n_jobs: int = 1, log: Callable = print,
+                       randomized: str = "randomized") -> dict[str, Path]:
     """{factor name: folder of its test collection's preprocessed scans}, generated on
-    first use into the synthetic cache."""
+    first use into the synthetic cache. `randomized`: the preset the `randomized` factor
+    draws from (a base other than the default wants the randomised preset of its own
+    generator, e.g. `randomized_v4_neck40` for preset=v4, so that its scans keep the same
+    annotation rules)."""
     from semkp.synthetic import ensure_synthetic
     from semkp.synthetic.config import load_preset
     presets: dict[str, dict] = {}
 
     def preset_dict(name: str) -> dict:
+        name = randomized if name == "randomized" else name
         if name not in presets:
             presets[name] = load_preset(name).to_dict()
         return presets[name]
@@ -150,7 +155,7 @@ def _load_raw(path: Path, factors: Sequence[Factor], key: str) -> dict | None:
 def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all",
         n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
         cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
-        log: Callable = print) -> dict:
+        log: Callable = print, randomized: str = "randomized") -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
     module docstring and return transfer.json's dict."""
     from semkp.inference import load_model
@@ -168,8 +173,8 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     chosen = pick(factors)
     out = Path(out)
     log(f"transfer: {len(chosen)} collections of {n} scans ({preset} preset as the base)")
-    folders = ensure_collections(chosen, preset, int(n), cache_dir, n_jobs, log)
-    results = {"preset": preset, "scans_per_collection": int(n),
+    folders = ensure_collections(chosen, preset, int(n), cache_dir, n_jobs, log, randomized)
+    results = {"preset": preset, "randomized_preset": randomized, "scans_per_collection": int(n),
                "factors": [{"name": f.name, "group": f.group, "what": f.what} for f in chosen],
                "checkpoints": [], "scores": {}}
     raw_all = {}
@@ -242,7 +247,8 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
-    known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device"}
+    known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
+             "randomized"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -264,7 +270,7 @@ def main(argv: Sequence[str]) -> int:
         res = run(o["ckpt"], o["label"], o.get("factors", "all"), int(o.get("scans", 24)),
                   o.get("preset", "default"), o.get("out", "experiments/transfer"),
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
-                  o.get("device", "cpu"), log=err)
+                  o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"))
     except SemkpError as e:
         err(f"error: {e}")
         return 1
