@@ -69,7 +69,7 @@ data:
         - 6
         - 13
         - 14
-      version: 4
+      version: 5
       seed: 0
       n_points: 20000
       cohorts:
@@ -80,6 +80,7 @@ data:
         spread: 0.35
         clip_margin: 0.1
         hip_keypoint_behind: 0.15
+        neck_base_arc: 0.24
         hip_height:
         - 1.3
         - 1.14
@@ -144,12 +145,13 @@ data:
       posture:
         leg_swing: 17.5
         leg_spread: 0.05
-        neck_pitch: 40
-        neck_pitch_center: 0
+        neck_pitch: 40.0
+        neck_pitch_center: 0.0
         neck_yaw: 10.0
         yaw: 15.0
         lateral_offset: 0.05
         forward_offset: 0.08
+        gait_coupling: 0.0
       rig:
         race_center_x: 0.85
         race_width: 0.84
