@@ -162,13 +162,12 @@ def neck_axis(p: AnimalParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     (fixed in the trunk, where the neutral neck's crest lies that far along the axis),
     as a real neck bends at the front of the shoulders: the root follows, inside the
     trunk or in front of the brisket."""
-    k = _landmarks(p)
     el = np.radians(NECK_BASE_ELEVATION + p.neck_pitch)
     Rz = _rot_z(np.radians(p.neck_yaw))
     d = Rz @ np.array([0.0, -np.cos(el), np.sin(el)])
     lateral = Rz @ np.array([1.0, 0.0, 0.0])
     up = np.cross(d, lateral)
-    c0 = np.array([0.0, k["s"] + 0.12, k["W0"] - 0.5 * p.neck_diameter - 0.06])
+    c0 = _neutral_neck(p)[0]
     if p.neck_base_arc > 0:
         c0 = neck_base(p) - p.neck_base_arc * d - _neck_half_height(p, p.neck_base_arc) * up
     return c0, d, lateral, up
@@ -186,13 +185,19 @@ def _neck_half_height(p: AnimalParams, arc: float) -> float:
                            [NECK_SECTIONS[0][1] * p.neck_diameter, NECK_SECTIONS[1][1] * p.neck_diameter]))
 
 
+def _neutral_neck(p: AnimalParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The neutral neck (pitch 0, yaw 0): its root (3,) inside the trunk below the
+    withers' front, its unit axis (3,) and its sections' unit 'up' (3,)."""
+    k = _landmarks(p)
+    el = np.radians(NECK_BASE_ELEVATION)
+    c0 = np.array([0.0, k["s"] + 0.12, k["W0"] - 0.5 * p.neck_diameter - 0.06])
+    return c0, np.array([0.0, -np.cos(el), np.sin(el)]), np.array([0.0, np.sin(el), np.cos(el)])
+
+
 def neck_base(p: AnimalParams) -> np.ndarray:
     """The base of the neck (3,), animal frame: the crest point `neck_base_arc` along the
     axis of the neutral neck (pitch 0, yaw 0), whatever the head does."""
-    k = _landmarks(p)
-    el = np.radians(NECK_BASE_ELEVATION)
-    d0, up0 = np.array([0.0, -np.cos(el), np.sin(el)]), np.array([0.0, np.sin(el), np.cos(el)])
-    c0 = np.array([0.0, k["s"] + 0.12, k["W0"] - 0.5 * p.neck_diameter - 0.06])
+    c0, d0, up0 = _neutral_neck(p)
     return c0 + p.neck_base_arc * d0 + _neck_half_height(p, p.neck_base_arc) * up0
 
 
@@ -205,7 +210,7 @@ def neck_and_head(p: AnimalParams):
     Rz = _rot_z(np.radians(p.neck_yaw))
     c0, d, lateral, _ = neck_axis(p)
     length = _neck_length(p)
-    start = max(0.0, p.neck_base_arc - NECK_ROOT_BEHIND_BASE) if p.neck_base_arc > 0 else 0.0
+    start = max(0.0, p.neck_base_arc - NECK_ROOT_BEHIND_BASE)     # 0 without a neck base
     c1 = c0 + length * d
     neck_knots = np.stack([c0 + start * d, c1])
     sections = np.array(NECK_SECTIONS) * nd                      # (root, poll) x (lateral, vertical)
@@ -273,18 +278,17 @@ def keypoint_rays(p: AnimalParams) -> tuple[np.ndarray, np.ndarray]:
     # the fore-leg tops at pitch -40 to 4 cm at +40, where the real annotation of a
     # raised head is 24 cm ahead ("the base of the neck", docs/RIG.md).
     c0, axis, _, up = neck_axis(p)
-    crest = c0 + NECK_KEYPOINT_ARC * axis + _neck_half_height(p, NECK_KEYPOINT_ARC) * up
-    o[at("neck")] = (crest[0], crest[1], 3.0)
-    d[at("hip")] = d[at("neck")] = (0.0, 0.0, -1.0)
+    d[at("hip")] = (0.0, 0.0, -1.0)
     if p.neck_base_arc > 0:
         # the base of the neck, fixed in the trunk: a ray onto it along the bisector of
         # the neutral and the actual crest normals (from above and behind for a raised
         # head, whose neck a vertical ray would meet higher up)
-        el0 = np.radians(NECK_BASE_ELEVATION)
-        n = np.array([0.0, np.sin(el0), np.cos(el0)]) + up
+        n = _neutral_neck(p)[2] + up
         n /= np.linalg.norm(n)
-        base = neck_base(p)
-        o[at("neck")], d[at("neck")] = base + 1.0 * n, -n
+        o[at("neck")], d[at("neck")] = neck_base(p) + 1.0 * n, -n
+    else:
+        crest = c0 + NECK_KEYPOINT_ARC * axis + _neck_half_height(p, NECK_KEYPOINT_ARC) * up
+        o[at("neck")], d[at("neck")] = (crest[0], crest[1], 3.0), (0.0, 0.0, -1.0)
     return o, d
 
 
