@@ -171,32 +171,39 @@ NOTES = [
 ]
 
 
+#: The findings kept with the table (rewritten with it): the current generator's section,
+#: then how the earlier ones got here.
 EXTRA_NOTES = [
-    "",
-    "## Where it stands (today's default: generator v4 with the neck -40..+40, measured 2026-12-21; issue 26 open)",
-    "",
-    "- Generator v4 draws the herd wider (spread 0.35 of each range, 10 % past its ends; "
-    "v3: 0.25 and none), the hip keypoint further behind the hind-leg tops "
-    "(animal.hip_keypoint_behind 0.15; about 12 cm, the real annotation 16 cm), raised and lowered heads (neck pitch -40..+40 degrees since 2026-12-21; -30..+40 before), the crop's ends per "
-    "scan, the lower rows' threshold 15 cm past the centre and the camera rows of the "
-    "real scan (conf/cameras/rig17.yaml).",
-    "- Some scans now have strays below z -0.9 m (12 of the 32 here; 17 with v4's first default), from the lower "
-    "rows' far-side glimpses; but the own-side share (98.5 %) is below the >= 99 % bound, "
-    "and the cloud now reaches further below the leg tops than the real one (1.2 % of "
-    "points more than 10 cm below them, against 0.4 % and the bound 0.2..1 %; 10.0 cm "
-    "from the leg tops to the 1st percentile of z against 5.4 cm and 3..9 cm). v3 met "
-    "those two bounds and had no point below -0.85 m. Where the points past the midline come from (40 scans of v4's test collection): the lower rows' about 146 a scan, of which 34 lie within 10 cm of the front legs along the race (the real scan: all of its 28), 31 within 10 cm of the hind legs and 81 elsewhere along the belly; the upper rows' about 141, nearly all within 15 cm below the hip and neck height or above it (the back's far side past the spine). So the body lets the lower rows see the far side along the whole belly, where the real one hides it but under the brisket, and the upper rows see more of the back's far side than the real rig. The upper rows' threshold 4 cm nearer (rig.depth_clamp_margin_upper -0.04) gave 98.75 % over 32 scans, with more redraws: not a fix on its own.",
-    "- Bounding box y 1.67 m (1.46..1.88) against the real 1.68 m (v3: 1.53 in every "
-    "scan); z 1.18 against 1.35 m (the real scan's head is raised more than most).",
-    "- Registration error p95 9.5 mm against the real ~7 mm.",
-    "- Speed: the whole default data set generates in 13.5 min with 2 jobs on the quiet "
-    "machine (today's default, 2026-12-21; target <= 15 min); v4's first default took "
-    "15.0 min (2026-12-19), v3 10.9 min. One draw of an "
-    "animal takes about 0.8 s of one core, but an animal whose keypoints the cameras do "
-    "not see is redrawn (up to 6 draws): the scans timed above, of the `bench` collection, "
-    "took 2-6 draws each, hence 3-6 s. Over the default data set it comes to 4.4 s of core "
-    "time a scan, geodesics included (v4's wider herd and the hip keypoint further back "
-    "redraw more often than v3's).",
+    '',
+    '',
+    '## Generator v5 (the default since 2026-12-22): the neck bends at its base',
+    '',
+    'The neck keypoint is annotated at the base of the neck (docs/RIG.md), and the neck now',
+    'bends there (`animal.neck_base_arc` 0.24, `docs/data.md`; picture: `neck_base.png`,',
+    '`python experiments/synthetic/neck_base.py`). Over the training collection (274 scans,',
+    '`axis_stats` of the annotations along the body axis) the neck keypoint lies 24.5 +- 4.6',
+    "cm ahead of the fore-leg tops (v4's default: 26.1 +- 10.3 cm, the sd from the head's",
+    'pitch; the real scan, head raised: 24 cm) and hip to neck is 1.295 +- 0.072 m (v4 1.312',
+    '+- 0.101; real 1.29). Coverage barely moves (32 test scans, `python -m semkp.realism',
+    'input=V5/test reference=V4/test limit=32`, v5 against the v4 default): own side 99.17',
+    'against 99.15 %, points more than 10 cm below the leg tops 1.18 against 1.18 %, more than',
+    '20 cm ahead of the neck 0.33 against 0.27 % (the keypoint is now nearer the fore legs',
+    'when the head is lowered), behind the hip 0.46 against 0.51 %, points below z -0.9 m 1',
+    "against 1 a scan (15 of the 32 v5 scans have some, all 37 of them lower-row points past the animal's midline: far-side glimpses; own side over 60 scans 99.20 %), bounding box z 1.14 against 1.18 m, leg tops below hip/neck 0.69",
+    '(0.64..0.76) against 0.71 (0.62..0.81) m. The animals themselves differ a little (leg',
+    "tops fore-hind 0.90 against 0.88 m): a scan's draws follow from its redraws, and the new",
+    "neck changes which draws the cameras see. The table at the top is v5's (32 test scans, measured by this script on the quiet machine, 2026-12-22, where the whole default data set generated in 10.4 min with 2 jobs: nothing else ran); both v5 collections, every scan: `collections/`. The per-collection table does not depend on the generator's version (a collection's draws are seeded by its name).",
+    '',
+    '## How it got here: generator v4 (the default before v5, with the neck -40..+40; measured 2026-12-21/22)',
+    '',
+    "- Generator v4 draws the herd wider (spread 0.35 of each range, 10 % past its ends; v3: 0.25 and none), the hip keypoint further behind the hind-leg tops (animal.hip_keypoint_behind 0.15; about 12 cm, the real annotation 16 cm), raised and lowered heads (neck pitch -40..+40 degrees since 2026-12-21; -30..+40 before), the crop's ends per scan, the lower rows' threshold 15 cm past the centre and the camera rows of the real scan (conf/cameras/rig17.yaml).",
+    "- Some scans now have strays below z -0.9 m (12 of the 32 here; 17 with v4's first default), from the lower rows' far-side glimpses; but the own-side share (98.5 %) is below the >= 99 % bound, and the cloud now reaches further below the leg tops than the real one (1.2 % of points more than 10 cm below them, against 0.4 % and the bound 0.2..1 %; 10.0 cm from the leg tops to the 1st percentile of z against 5.4 cm and 3..9 cm). v3 met those two bounds and had no point below -0.85 m. Where the points past the midline come from (40 scans of v4's test collection): the lower rows' about 146 a scan, of which 34 lie within 10 cm of the front legs along the race (the real scan: all of its 28), 31 within 10 cm of the hind legs and 81 elsewhere along the belly; the upper rows' about 141, nearly all within 15 cm below the hip and neck height or above it (the back's far side past the spine). So the body lets the lower rows see the far side along the whole belly, where the real one hides it but under the brisket, and the upper rows see more of the back's far side than the real rig. The upper rows' threshold 4 cm nearer (rig.depth_clamp_margin_upper -0.04) gave 98.75 % over 32 scans, with more redraws: not a fix on its own.",
+    "- Bounding box y 1.67 m (1.46..1.88) against the real 1.68 m (v3: 1.53 in every scan); z 1.18 against 1.35 m (the real scan's head is raised more than most).",
+    '- Registration error p95 9.5 mm against the real ~7 mm.',
+    "- Speed: the whole default data set generates in 10.4 min with 2 jobs on the quiet machine (v5, 2026-12-22, the Speed section above; target <= 15 min); v4 with the neck -40..+40 took 13.5 min (2026-12-21), v4's first default 15.0 min (2026-12-19), v3 10.9 min. One draw of an animal takes about 0.8 s of one core, but an animal whose keypoints the cameras do not see is redrawn (up to 6 draws): the scans timed above, of the `bench` collection, took 2-6 draws each, hence 3-6 s. Over the default data set it comes to 4.4 s of core time a scan, geodesics included (v4's wider herd and the hip keypoint further back redraw more often than v3's).",
+    "- How far past the midline (2026-12-22, the first 30 scans of today's test collection, the midline as the own-side share defines it: mid-way between the left and right leg tops, one x per scan): the lower rows put 1.20 % of their points past it (the real lower-row cameras 0..0.7 %), a median 5.7 cm past (quartiles 2.4 / 9.2 cm), at a median z of -0.62 m (the belly's underside; a tenth above z 0.16 m, on the head); the upper rows put 2.10 % past it, a median 2.6 cm (56 % within 3 cm), at z 0.04..0.30 m (the top of the back and the raised head). So the upper rows, not the lower, are the larger share of what keeps the own-side share below 99 %, and most of it lies within a few centimetres of the spine: a side camera tilted 25 degrees down keeps what lies before its threshold plane, which is normal to its optical axis, and above the axis that plane lies past the race's centre (a real camera's depth threshold does the same), so the top of the back past the spine comes through. Reproduce: `python experiments/synthetic/past_midline.py`.",
+    "- The own-side share against the animal's own midline (2026-12-22; `semkp.scan_stats.midline_x` is now the line through the mid-points of the fore and of the hind leg-top pairs, so it turns with a yawed animal). Measured against one x per scan, as above, the share fell with the animal's yaw: over 60 scans of today's test collection 99.08 % at |yaw| below 2 degrees, 99.05 % at 2-4, 98.45 % at 4-6, 98.36 % at 6-9 and 97.75 % past 9 (correlation with |yaw| -0.56): a yawed animal's back, near the spine at the head and rump ends, lies across a line parallel to the race (at 7 degrees, up to 10 cm across it 0.8 m from the middle). Against its own midline the share is 99.06-99.29 % in every yaw band (mean 99.17 %; 99.15 % on the 32 scans of the table), so today's default meets the >= 99 % bound while 12 of the 32 scans have points below z -0.9 m, all 38 of them lower-row points past the midline (far-side glimpses). Past the animal's midline (`python experiments/synthetic/past_midline.py`, 30 scans): the lower rows 0.71 % of their points (quartiles 9.0 / 11.0 / 12.7 cm past it, median z -0.76 m: the far legs seen under the body), the upper rows 1.03 % (median 1.7 cm past, 74 % within 3 cm, median z 0.11 m: the top of the back at the spine). The real scan's 99.5 % is the figure given with the rig's data (its animal yawed 6.5 degrees); how its midline was drawn is not recorded. The walk preset: 98.92 % against its own midline (60 scans; 98.57 % by one x), its lower rows 1.12 % past it (the swung legs open the view under the belly to the far legs; median z -0.75 m).",
+    "- The `walk` preset (today's default with `posture.gait_coupling: 1`, a candidate; 2026-12-22, `python -m semkp.realism input=WALK/test reference=DEFAULT/test limit=32`), walk against today's default, the real scan in brackets: own-side 98.48 against 98.46 % (99.5), points more than 10 cm below the leg tops 1.40 against 1.18 % (0.4), leg tops to the 1st percentile of z 11.0 against 10.0 cm (5.4), below z -0.75 m 0.43 against 0.36 % (0.1), more than 20 cm ahead of the neck 0.16 against 0.27 % (0.0), behind the hip 0.49 against 0.51 % (0.1), points below -0.9 m 3 against 1 a scan. The walk moves no coverage number towards the real scan and the below-the-leg-tops ones slightly away (a walk always has a leg swung out); the default data set is unchanged by the option.",
 ]
 
 
@@ -264,7 +271,7 @@ def realism_markdown(s: dict, g, one_scan: list[float], ds: tuple | None) -> str
         "|---|---|---|---|",
     ] + [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows] + [
         "",
-        "## Speed (this machine, shared by other jobs while measured)",
+        "## Speed (this machine)",
         "",
         f"- One 20000-point scan on one core (no geodesics): median "
         f"{np.median(one_scan[1]):.2f} s CPU ({np.median(one_scan[0]):.2f} s wall) over "
