@@ -73,7 +73,8 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
-                 refine_radius: float, shape_decoder: bool, meta: dict | None = None):
+                 refine_radius: float, shape_decoder: bool, meta: dict | None = None,
+                 test_mirror: bool = True):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -102,6 +103,7 @@ class KeypointModule(L.LightningModule):
         self._image_batch = None
         self._resume_best: float | None = None
         self._frozen: list[nn.Module] = []  # freeze=: kept in eval mode (see freeze_parts)
+        self._test_perm: list[int] | None = None  # set by on_test_start (test_mirror)
 
     def freeze_parts(self, modules: Sequence[nn.Module]) -> None:
         """Keep `modules` (parts of the net, semkp.finetune.parts_to_freeze) fixed: no
@@ -196,7 +198,18 @@ class KeypointModule(L.LightningModule):
 
     def on_test_start(self) -> None:
         self._record_data_meta()
+        self._test_perm = self._flip_permutation() if self.hparams.get("test_mirror", True) else None
         self._prepare_decoder()
+
+    def _flip_permutation(self) -> list[int] | None:
+        """The schema's flip permutation (the meta's, else the data module's; None when
+        neither is known: then the test metrics are of the single pass)."""
+        meta = self.hparams.get("meta")
+        perm = ((meta or {}).get("keypoints") or {}).get("flip_permutation") if isinstance(meta, dict) else None
+        if perm is None:
+            schema = getattr(getattr(self.trainer, "datamodule", None), "schema", None)
+            perm = getattr(schema, "flip_permutation", None)
+        return None if perm is None else [int(i) for i in perm]
 
     def _prepare_decoder(self) -> None:
         """The keypoint shape decoder of test/shape/*: the meta's (a checkpoint that
@@ -219,7 +232,8 @@ class KeypointModule(L.LightningModule):
         from semkp.shape.fit import fit_decoder
         try:
             decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
-                                          dm.schema.flip_permutation, self.device)
+                                          dm.schema.flip_permutation, self.device,
+                                          mirror=self._test_perm is not None)
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)
             return
@@ -275,6 +289,11 @@ class KeypointModule(L.LightningModule):
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
         heat, loss = self._step(batch)
+        if self._test_perm is not None:  # the heat (loss, keypoints) as inference has it
+            from semkp.inference.mirror import mirror_points
+            perm = torch.as_tensor(self._test_perm, dtype=torch.long, device=heat.device)
+            heat = 0.5 * (heat + self.net(mirror_points(batch["points"]), None).index_select(-1, perm))
+            loss = nn.functional.mse_loss(heat, batch["target"])
         b = batch["points"].shape[0]
         self.test_loss(loss, weight=b)
         self.test_kp.update(heat, batch["points"], batch["keypoints"])

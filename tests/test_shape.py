@@ -278,7 +278,9 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     from semkp.inference import load_model, read_checkpoint
     from semkp.inference.predict import predict_path
     fit = read_checkpoint(tiny_ckpt["ckpt"])["hyper_parameters"]["meta"]["shape_decoder_fit"]
-    assert fit["n_val_scans"] >= 1 and len(fit["val_rmse_cm"]) == 1 + 5 * 4  # w=0 once, 5 x 4
+    from semkp.shape.fit import MISSING_HEATS, WEIGHTS
+    assert fit["n_val_scans"] >= 1 and len(fit["val_rmse_cm"]) == len(WEIGHTS) * len(MISSING_HEATS)
+    assert fit["weight"] == 0.1 and fit["mirror"] is True  # fitted on the heats inference decodes
     assert "test/shape/kp_rmse" in tiny_ckpt["metrics"]
     p = load_model(tiny_ckpt["ckpt"])
     assert p.decoder is not None and p.method_of("auto") == "shape"

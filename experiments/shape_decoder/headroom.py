@@ -1,7 +1,7 @@
 """How much of what the heat offers the shape decoder takes, on the transfer collections.
 
     python experiments/shape_decoder/headroom.py CKPT [weights=0,0.1,0.3,1] [hinge=6,10,13]
-        [missing=0.05] [cache=FILE.pkl] [preset=v4] [scans=24] [n_candidates=6 ...]
+        [missing=0.05] [cache=FILE.pkl] [preset=v4] [scans=24] [mirror=1] [n_candidates=6 ...]
 
 The network runs once per scan (as semkp.transfer scores it: the same input rows); each
 scan's heat modes (semkp.shape.decode.find_candidates, the checkpoint's own settings)
@@ -15,7 +15,9 @@ are then decoded several ways, and per collection it prints the RMSE (cm) of:
   (plausible animals decoded by heat alone, only implausible ones pulled).
 The last lines pool the 20 out-of-distribution collections: mean RMSE, sets better
 than refined, largest ratio to the in-distribution collection, share > 10 cm off.
-`cache=` keeps the candidates (a pickle) so that a second run skips the network. Any
+`mirror=1`: each scan's heat is the average of its own and that of the scan mirrored in
+x about its mean x (channels relabelled by the flip permutation): mirror test-time
+augmentation. `cache=` keeps the candidates (a pickle) so that a second run skips the network. Any
 field of semkp.shape.DecoderSettings given (n_candidates=, min_relative_heat=,
 top_points=, nms_radius=) replaces the checkpoint's when the candidates are found: how
 much more an oracle could take from more modes.
@@ -45,7 +47,7 @@ class Hinge:
         return self.model.place_missing(X, j)
 
 
-def candidates(ckpt: str, preset: str, n: int, overrides: dict) -> dict:
+def candidates(ckpt: str, preset: str, n: int, overrides: dict, mirror: bool = False) -> dict:
     """{model, settings, scans: {collection: [(Candidates, truth (m, 3) m)]}}."""
     from semkp.data import ScanDataset, find_scans
     from semkp.inference import input_rows, load_model
@@ -67,6 +69,11 @@ def candidates(ckpt: str, preset: str, n: int, overrides: dict) -> dict:
             pts = torch.from_numpy(item["points"][sel]).to(p.device)
             with torch.inference_mode():
                 heat = p.net(pts[None], None)[0].float().cpu()
+                if mirror:  # channel j of the mirrored animal is keypoint perm[j] of this one
+                    m = pts.clone()
+                    m[:, 0] = 2.0 * pts[:, 0].mean() - pts[:, 0]
+                    perm = torch.as_tensor(p.schema.flip_permutation)
+                    heat = 0.5 * (heat + p.net(m[None], None)[0].float().cpu()[:, perm])
             rows.append((find_candidates(heat, pts.float().cpu(), out["settings"]),
                          np.asarray(item["keypoints"], np.float64)))
         out["scans"][name] = rows
@@ -105,7 +112,8 @@ def main(argv) -> int:
         types = {f.name: f.type for f in fields(DecoderSettings)}
         over = {k: (int(v) if types[k] in ("int", int) else float(v)) for k, v in args.items()
                 if k in types and k not in ("weight", "missing_heat")}
-        d = candidates(ckpt, args.get("preset", "v4"), int(args.get("scans", 24)), over)
+        d = candidates(ckpt, args.get("preset", "v4"), int(args.get("scans", 24)), over,
+                       mirror=args.get("mirror", "0") == "1")
         if cache is not None:
             cache.write_bytes(pickle.dumps(d))
     model, S = d["model"], d["settings"]

@@ -32,7 +32,7 @@ def build_folder(cfg):
     predictions, meta = None, None
     if cfg.get("ckpt") not in (None, ""):
         from semkp.inference import load_model
-        predictor = load_model(resolve_checkpoint(cfg.ckpt), cfg.device)
+        predictor = load_model(resolve_checkpoint(cfg.ckpt), cfg.device, mirror=bool(cfg.get("mirror", True)))
         if predictor.schema.names != schema.names:
             raise SemkpError(f"the checkpoint's keypoints {list(predictor.schema.names)} are "
                              f"not those of keypoints= {list(schema.names)}; pass the "

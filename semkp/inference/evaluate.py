@@ -97,8 +97,7 @@ def item_metrics(predictor: Predictor, item: dict, rows: np.ndarray, radius: flo
     collections through this too."""
     dev = predictor.device
     pts = torch.from_numpy(item["points"][rows]).to(dev)
-    with torch.inference_mode():
-        heat = predictor.net(pts[None], None)[0]
+    heat = predictor.heat(pts[None])[0]
     return scan_metrics(heat, pts, torch.from_numpy(item["target"][rows]).to(dev),
                         torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder)
 
@@ -333,8 +332,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
             sel = input_rows(item["points"].shape[0], item["name"], predictor.n_points,
                              predictor.min_points, seed)
             pts = item["points"][sel]
-            with torch.inference_mode():
-                heat = predictor.net(torch.from_numpy(pts)[None].to(dev), None)[0].float().cpu().numpy()
+            heat = predictor.heat(torch.from_numpy(pts)[None].to(dev))[0].float().cpu().numpy()
             fig = viz.prediction_figure(
                 pts, heat, r["predicted"][method], names, manual=item["keypoints"],
                 confidence=r["confidence"],
@@ -375,7 +373,7 @@ def evaluate(cfg) -> dict:
         raise SemkpError(f"method={method}: expected one of {', '.join(METHOD_CHOICES)}")
     if not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
-    predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"))
+    predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"), mirror=bool(cfg.get("mirror", True)))
     print(model_line(predictor), file=sys.stderr)
     low = parse_low_confidence(cfg.get("low_confidence"))
     if cfg.get("input") not in (None, ""):

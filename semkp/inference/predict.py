@@ -264,7 +264,7 @@ def default_out_dir(inp: Path) -> Path:
 
 #: conf/predict.yaml's keys that are options of predict_path (the others name the inputs).
 OPTIONS = ("device", "method", "radius", "low_confidence", "seed", "min_points", "png",
-           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror")
+           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror")
 
 
 def predict_options(**given) -> dict:
@@ -282,7 +282,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                  log=print, **options) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
     `options`: any of OPTIONS (device, method, radius, low_confidence, seed, min_points,
-    png, progress, full_cloud, tta, tta_fraction, tta_mirror); the others take
+    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror); the others take
     conf/predict.yaml's values. low_confidence None: the checkpoint's calibrated
     threshold, else 0.6. Raises SemkpError when nothing can run (checkpoint, input path,
     options)."""
@@ -302,7 +302,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     if int(tta) > 1 and not 0 < float(tta_fraction) <= 1:
         raise SemkpError(f"tta_fraction={tta_fraction}: expected a share in (0, 1]")
     files = find_inputs(inp)
-    predictor = load_model(ckpt, device, min_points)
+    predictor = load_model(ckpt, device, min_points, mirror=bool(o["mirror"]))
     log(model_line(predictor))
     predictor.method_of(method)  # method=shape without a shape model: one line, before any scan
     threshold, source = low_confidence_of(predictor.meta, low_confidence)

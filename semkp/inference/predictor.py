@@ -150,6 +150,14 @@ class Predictor:
     min_points: int
     path: Path | None = None
     decoder: object | None = None  # semkp.shape.ShapeDecoder of the meta, or None
+    mirror: bool = True  # heats averaged with the mirrored scan's (semkp.inference.mirror)
+
+    @torch.inference_mode()
+    def heat(self, points: torch.Tensor) -> torch.Tensor:
+        """points (B, n, 3) on self.device -> heat (B, n, m): the network's, averaged with
+        the mirrored scan's unless `mirror` is off (semkp.inference.mirror.network_heat)."""
+        from semkp.inference.mirror import network_heat
+        return network_heat(self.net, points, None, self.schema.flip_permutation, self.mirror)
 
     def method_of(self, method: str) -> str:
         """A `method=` value -> the extraction used (`auto`: shape if this checkpoint
@@ -185,7 +193,7 @@ class Predictor:
         """points (n, 3) -> dict: heat (n, m), confidence (m,), peak (m,), and
         keypoints_of's keypoints (m, 3), method, plausibility, placed."""
         x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
-        h = self.net(x, None)
+        h = self.heat(x)
         return {"heat": h[0].float().cpu().numpy(), **self.keypoints_of(h, x, method, radius),
                 "confidence": confidence(h)[0].cpu().numpy(),
                 "peak": peak_index(h)[0].cpu().numpy()}
@@ -205,9 +213,11 @@ def resolve_device(device: str | None) -> torch.device:
 
 
 def load_model(ckpt_path: str | Path, device: str = "cpu",
-               min_points: int | None = None) -> Predictor:
+               min_points: int | None = None, mirror: bool = True) -> Predictor:
     """Rebuild the backbone from a checkpoint's meta and load its `net.` weights.
     `ckpt_path`: a Lightning checkpoint, a bundled-weights file, or `pretrained`.
+    `mirror`: heats averaged with the mirrored scan's (the default; False: the single
+    pass, as every number before 2026-12-22's third session was measured).
 
     Nothing of the training config is needed. Raises SemkpError on a missing or foreign
     checkpoint, or weights that do not fit the backbone the meta describes.
@@ -254,7 +264,8 @@ def load_model(ckpt_path: str | Path, device: str = "cpu",
             raise SemkpError(f"checkpoint meta: shape model of {decoder.model.m} keypoints for "
                              f"a schema of {schema.m}", path)
     return Predictor(net=net, schema=schema, meta=meta, device=dev, n_points=n_points,
-                     min_points=max(int(min_points), NET_MIN_POINTS), path=path, decoder=decoder)
+                     min_points=max(int(min_points), NET_MIN_POINTS), path=path, decoder=decoder,
+                     mirror=bool(mirror))
 
 
 # ----------------------------------------------------------------------------- inputs

@@ -27,8 +27,14 @@ from semkp.errors import SemkpError
 from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, search
 from semkp.shape.model import ShapeModel
 
-#: Shape weights tried on the validation scans (0: each keypoint's best mode alone).
-WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
+#: Shape weights tried on the validation scans. One: a validation split drawn from the
+#: training herd cannot see what a strong prior costs on an animal unlike that herd. Over
+#: {0, 0.1, 0.3, 1} the validation split chose 0, 0.1, 0.3 or 1 from checkpoint to
+#: checkpoint (27 scans: noise), while on the transfer benchmark's 20 out-of-distribution
+#: collections 0.1 had the lowest mean RMSE for each of ten checkpoints (a pre-registered
+#: test, experiments/shape_decoder/preregistered_2026-12-22.md, sixth). The validation
+#: split still chooses the placement heat and sets the floor.
+WEIGHTS = (0.1,)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: The weakest weight (and at it the cheapest placement) within this share of the best
@@ -121,9 +127,13 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
 
 
 @torch.inference_mode()
-def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -> list[tuple]:
+def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
+             flip_permutation=None, mirror: bool = False) -> list[tuple]:
     """Run `net` (eval mode) over a loader of semkp.data batches -> per scan (heat (n, m),
-    points (n, 3), keypoints (m, 3) numpy), on the CPU."""
+    points (n, 3), keypoints (m, 3) numpy), on the CPU. With `mirror` (and the schema's
+    flip permutation) each heat is averaged with the mirrored scan's, as inference
+    decodes it (semkp.inference.mirror): the decoder is fitted on the heats it will see."""
+    from semkp.inference.mirror import network_heat
     was_training = net.training
     net.eval()
     out = []
@@ -133,7 +143,7 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -
             nbrs = batch.get("nbrs") or None
             if nbrs is not None:
                 nbrs = move_data_to_device(nbrs, device)
-            h = net(pts, nbrs).float().cpu()
+            h = network_heat(net, pts, nbrs, flip_permutation, mirror).float().cpu()
             for b in range(h.shape[0]):
                 out.append((h[b], batch["points"][b].float().cpu(), batch["keypoints"][b].double().numpy()))
     finally:
@@ -142,9 +152,13 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu") -
 
 
 def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
-                device="cpu", floor: float | None = None, base: DecoderSettings | None = None):
+                device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
+                mirror: bool = True):
     """The shape model of the training split's annotations and the decoder settings
-    chosen on the validation loader's scans -> (ShapeDecoder, report dict)."""
+    chosen on the validation loader's scans (heats mirror-averaged unless `mirror` is
+    off) -> (ShapeDecoder, report dict; report["mirror"] says which)."""
+    heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations_of(train_files), flip_permutation,
-                                              heats_of(net, val_loader, device), base, floor)
+                                              heats, base, floor)
+    report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -26,7 +26,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.shape.decode import ShapeDecoder
     from semkp.shape.fit import choose_settings, configurations_of, heats_of, read_annotation_folder
 
-    predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"))
+    mirror = bool(cfg.get("mirror", True))
+    predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
         raise SemkpError("ckpt=pretrained: the bundled file is rewritten only with bundle=true "
@@ -43,9 +44,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         raise SemkpError("the data has no validation split to choose the decoder's weight on")
     floor = cfg.get("floor")
     model, settings, report = choose_settings(
-        configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device),
+        configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device, perm, mirror),
         floor=None if floor in (None, "", "null") else float(floor))
-    report.update(fitted_on=source)
+    report.update(fitted_on=source, mirror=mirror)
     decoder = ShapeDecoder(model, settings)
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
     if bundled:

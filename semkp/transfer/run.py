@@ -3,7 +3,7 @@ training data), score every checkpoint on it with every keypoint extraction it h
 
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
-        [n_jobs=2] [cache_dir=...] [randomized=randomized]
+        [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true]
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
 (ratio to the in-distribution collection, per factor) and OUT/raw/LABEL.npz (per scan and
@@ -101,16 +101,19 @@ def summarize(scores: dict, names: Sequence[str]) -> dict:
 
 def raw_key(predictor, folders: dict[str, Path]) -> str:
     """What a checkpoint's raw scores were computed from, as one JSON string: the
-    checkpoint file's sha256, each collection's data digest (its cache folder's name)
-    and the shape decoder's version (semkp.shape.decode.DECODER_VERSION). A raw file
+    checkpoint file's sha256, each collection's data digest (its cache folder's name),
+    the shape decoder's version (semkp.shape.decode.DECODER_VERSION) and, when on, the
+    mirror averaging of the heats (semkp.inference.mirror). A raw file
     whose key differs (another file under the same label, a preset that moved, a
     decoder that now decodes otherwise) is scored again rather than read back."""
     import hashlib
     from semkp.shape.decode import DECODER_VERSION
     sha = hashlib.sha256(Path(predictor.path).read_bytes()).hexdigest() if predictor.path else None
-    return json.dumps({"checkpoint_sha256": sha, "decoder_version": DECODER_VERSION,
-                       "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}},
-                      sort_keys=True)
+    key = {"checkpoint_sha256": sha, "decoder_version": DECODER_VERSION,
+           "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}}
+    if predictor.mirror:  # absent when off: the raws scored before the mirror keep their key
+        key["mirror"] = True
+    return json.dumps(key, sort_keys=True)
 
 
 def _save_raw(path: Path, per_factor: dict, key: str) -> None:
@@ -155,9 +158,10 @@ def _load_raw(path: Path, factors: Sequence[Factor], key: str) -> dict | None:
 def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all",
         n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
         cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
-        log: Callable = print, randomized: str = "randomized") -> dict:
+        log: Callable = print, randomized: str = "randomized", mirror: bool = True) -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
-    module docstring and return transfer.json's dict."""
+    module docstring and return transfer.json's dict. `mirror`: heats averaged with the
+    mirrored scan's (semkp.inference.mirror; False: the single pass)."""
     from semkp.inference import load_model
     from semkp.transfer.report import write_report
     if not ckpts:
@@ -175,11 +179,12 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     log(f"transfer: {len(chosen)} collections of {n} scans ({preset} preset as the base)")
     folders = ensure_collections(chosen, preset, int(n), cache_dir, n_jobs, log, randomized)
     results = {"preset": preset, "randomized_preset": randomized, "scans_per_collection": int(n),
+               "mirror": bool(mirror),
                "factors": [{"name": f.name, "group": f.group, "what": f.what} for f in chosen],
                "checkpoints": [], "scores": {}}
     raw_all = {}
     for ckpt, label in zip(ckpts, labels):
-        predictor = load_model(ckpt, device)
+        predictor = load_model(ckpt, device, mirror=mirror)
         raw_path = out / "raw" / f"{label}.npz"
         key = raw_key(predictor, {f.name: folders[f.name] for f in chosen})
         raw = _load_raw(raw_path, chosen, key)
@@ -248,7 +253,7 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
     known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
-             "randomized"}
+             "randomized", "mirror"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -263,6 +268,15 @@ def parse_args(argv: Sequence[str]) -> dict:
     return opts
 
 
+def _bool(value: str, key: str) -> bool:
+    v = str(value).strip().lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    raise SemkpError(f"transfer: {key}={value}: expected true or false")
+
+
 def main(argv: Sequence[str]) -> int:
     err = lambda s: print(s, file=sys.stderr)
     try:
@@ -270,7 +284,8 @@ def main(argv: Sequence[str]) -> int:
         res = run(o["ckpt"], o["label"], o.get("factors", "all"), int(o.get("scans", 24)),
                   o.get("preset", "default"), o.get("out", "experiments/transfer"),
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
-                  o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"))
+                  o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"),
+                  mirror=_bool(o.get("mirror", "true"), "mirror"))
     except SemkpError as e:
         err(f"error: {e}")
         return 1
