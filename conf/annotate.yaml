@@ -18,7 +18,7 @@ predictions: null        # without ckpt: semkp.inference.predict's NAME.json; nu
 host: 127.0.0.1          # 0.0.0.0 opens it to the network (no login: only on a network you trust)
 port: 8765               # 0: any free port
 device: cpu              # the model's: cpu | cuda | cuda:N | auto
-mirror: true             # heats averaged with the mirrored scan's (semkp.inference.mirror); false: the single pass
+mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 method: auto             # auto: shape when the checkpoint carries a keypoint shape model
                          # (semkp.shape), else refined | refined | argmax (the paper) | shape;
                          # any method gives each scan its shape d2 when the checkpoint has one

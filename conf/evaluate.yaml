@@ -24,7 +24,7 @@ pck_cm: [2, 5, 10]
 n_render: 2             # renders of the best and of the worst scans
 seed: 0                 # subsampling of scans larger than the model's n_points (as predict)
 min_points: null        # as predict
-mirror: true             # heats averaged with the mirrored scan's (semkp.inference.mirror); false: the single pass
+mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 low_confidence: null    # flag threshold (peak heat); null: the checkpoint's calibrated one, else 0.6
 progress: true
 

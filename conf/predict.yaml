@@ -18,7 +18,7 @@ seed: 0                 # subsampling of scans larger than the model's n_points 
 min_points: null        # refuse smaller scans; null: PointNet++'s first sampling level, else n_points/10
 png: true               # also write the three-view render
 full_cloud: true        # a subsampled scan's heat spread back to every input point (nearest seen point)
-mirror: true            # each pass's heat averaged with the mirrored scan's (semkp.inference.mirror); false: the single pass
+mirror: true            # each pass's heat averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 tta: 1                  # views per scan: 1 the single pass; K > 1 averages the heat of K views (semkp.inference.tta)
 tta_fraction: 0.9       # share of the points each extra view keeps
 tta_mirror: true        # every second extra view mirrored in x (channels relabelled by the flip permutation)

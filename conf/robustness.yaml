@@ -27,7 +27,7 @@ out: null               # null: RUN/robustness for one checkpoint, logs/robustne
 limit: null             # at most this many scans (null: all)
 device: cpu             # cpu | cuda | cuda:N | auto
 min_points: null        # as predict
-mirror: true             # heats averaged with the mirrored scan's (semkp.inference.mirror); false: the single pass
+mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 pck_cm: [2, 5, 10]

@@ -16,7 +16,7 @@ defaults:
 ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pretrained`
 annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
 floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6 m); null: the network's own validation error
-mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.inference.mirror)
+mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.models.mirror)
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
 

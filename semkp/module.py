@@ -73,8 +73,8 @@ class KeypointModule(L.LightningModule):
     def __init__(self, net: nn.Module, optimizer: Callable, *, scheduler: Callable | None,
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
-                 refine_radius: float, shape_decoder: bool, meta: dict | None = None,
-                 test_mirror: bool = True):
+                 refine_radius: float, shape_decoder: bool, test_mirror: bool,
+                 meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -198,7 +198,7 @@ class KeypointModule(L.LightningModule):
 
     def on_test_start(self) -> None:
         self._record_data_meta()
-        self._test_perm = self._flip_permutation() if self.hparams.get("test_mirror", True) else None
+        self._test_perm = self._flip_permutation() if self.hparams.test_mirror else None
         self._prepare_decoder()
 
     def _flip_permutation(self) -> list[int] | None:
@@ -290,7 +290,7 @@ class KeypointModule(L.LightningModule):
     def test_step(self, batch: dict, batch_idx: int) -> None:
         heat, loss = self._step(batch)
         if self._test_perm is not None:  # the heat (loss, keypoints) as inference has it
-            from semkp.inference.mirror import mirror_points
+            from semkp.models.mirror import mirror_points
             perm = torch.as_tensor(self._test_perm, dtype=torch.long, device=heat.device)
             heat = 0.5 * (heat + self.net(mirror_points(batch["points"]), None).index_select(-1, perm))
             loss = nn.functional.mse_loss(heat, batch["target"])

@@ -71,8 +71,11 @@ def test_two_epochs_write_curves_checkpoints_and_config(tmp_path, cache_dir):
 def test_test_curve_is_the_test_loss_per_epoch_and_never_picks_the_checkpoint(tmp_path, cache_dir):
     """data.test_curve=-1 evaluates every test scan after each epoch (the paper's figure).
     With one epoch the best checkpoint is that epoch's, so the final test loss must equal
-    the curve's only point; the checkpoint is still chosen on val/kp_rmse."""
-    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=1", "data.test_curve=-1"])
+    the curve's only point; the checkpoint is still chosen on val/kp_rmse. The curve is of
+    the single pass (as training's losses), so the test is too here (test/* are
+    mirror-averaged by default, semkp.models.mirror)."""
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=1", "data.test_curve=-1",
+                                     "model.test_mirror=false"])
     metrics = train(cfg)
     import csv
     rows = list(csv.DictReader(open(tmp_path / "csv" / "metrics.csv")))

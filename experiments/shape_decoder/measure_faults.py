@@ -25,17 +25,20 @@ from semkp.robustness.run import Options, run_faults
 
 
 class OnceNet(torch.nn.Module):
-    """The network with a one-entry cache keyed by its input's bytes."""
+    """The network with a two-entry cache keyed by its input's bytes (a scan and its
+    mirror image: the predictors' heats are mirror-averaged, semkp.models.mirror)."""
 
     def __init__(self, net):
         super().__init__()
-        self.net, self.key, self.out = net, None, None
+        self.net, self.cache = net, {}
 
     def forward(self, x, nbrs=None):
         key = hashlib.sha1(x.detach().cpu().numpy().tobytes()).hexdigest()
-        if key != self.key:
-            self.key, self.out = key, self.net(x, nbrs)
-        return self.out
+        if key not in self.cache:
+            if len(self.cache) >= 2:
+                self.cache.pop(next(iter(self.cache)))
+            self.cache[key] = self.net(x, nbrs)
+        return self.cache[key]
 
 
 def main(ckpt, label, limit=40):

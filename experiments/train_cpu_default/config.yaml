@@ -337,6 +337,7 @@ model:
   - 5.0
   - 10.0
   refine_radius: 0.03
+  test_mirror: true
   shape_decoder: true
   scheduler_interval: epoch
 callbacks:

@@ -150,13 +150,13 @@ class Predictor:
     min_points: int
     path: Path | None = None
     decoder: object | None = None  # semkp.shape.ShapeDecoder of the meta, or None
-    mirror: bool = True  # heats averaged with the mirrored scan's (semkp.inference.mirror)
+    mirror: bool = True  # heats averaged with the mirrored scan's (semkp.models.mirror)
 
     @torch.inference_mode()
     def heat(self, points: torch.Tensor) -> torch.Tensor:
         """points (B, n, 3) on self.device -> heat (B, n, m): the network's, averaged with
-        the mirrored scan's unless `mirror` is off (semkp.inference.mirror.network_heat)."""
-        from semkp.inference.mirror import network_heat
+        the mirrored scan's unless `mirror` is off (semkp.models.mirror.network_heat)."""
+        from semkp.models.mirror import network_heat
         return network_heat(self.net, points, None, self.schema.flip_permutation, self.mirror)
 
     def method_of(self, method: str) -> str:

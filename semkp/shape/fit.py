@@ -31,9 +31,11 @@ from semkp.shape.model import ShapeModel
 #: training herd cannot see what a strong prior costs on an animal unlike that herd. Over
 #: {0, 0.1, 0.3, 1} the validation split chose 0, 0.1, 0.3 or 1 from checkpoint to
 #: checkpoint (27 scans: noise), while on the transfer benchmark's 20 out-of-distribution
-#: collections 0.1 had the lowest mean RMSE for each of ten checkpoints (a pre-registered
-#: test, experiments/shape_decoder/preregistered_2026-12-22.md, sixth). The validation
-#: split still chooses the placement heat and sets the floor.
+#: collections 0.1 had the lowest mean RMSE for all eight PointNet++ checkpoints measured
+#: and all four v5 ones with mirror averaging, and was within 0.015 cm of 0 for KPConv on
+#: the single pass (docs/shape.md; a pre-registered test,
+#: experiments/shape_decoder/preregistered_2026-12-22.md, sixth). The validation split
+#: still chooses the placement heat and sets the floor.
 WEIGHTS = (0.1,)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
@@ -132,8 +134,8 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
     """Run `net` (eval mode) over a loader of semkp.data batches -> per scan (heat (n, m),
     points (n, 3), keypoints (m, 3) numpy), on the CPU. With `mirror` (and the schema's
     flip permutation) each heat is averaged with the mirrored scan's, as inference
-    decodes it (semkp.inference.mirror): the decoder is fitted on the heats it will see."""
-    from semkp.inference.mirror import network_heat
+    decodes it (semkp.models.mirror): the decoder is fitted on the heats it will see."""
+    from semkp.models.mirror import network_heat
     was_training = net.training
     net.eval()
     out = []

@@ -31,7 +31,7 @@ def markdown(res: dict) -> str:
            "collections.py); the same animals in every collection but `randomized`. Ratio: RMSE over "
            f"the in-distribution collection's; **bold** above {HOLD_RATIO}. `> 10 cm`: share of "
            "keypoints more than 10 cm off. Heats: "
-           + ("averaged with the mirrored scan's (semkp.inference.mirror)." if res.get("mirror")
+           + ("averaged with the mirrored scan's (semkp.models.mirror)." if res.get("mirror")
               else "the single pass (mirror=false)."), ""]
     out += ["| factor | group | what |", "|---|---|---|"]
     out += [f"| {f['name']} | {f['group']} | {f['what']} |" for f in factors]

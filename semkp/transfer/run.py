@@ -103,7 +103,7 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
     """What a checkpoint's raw scores were computed from, as one JSON string: the
     checkpoint file's sha256, each collection's data digest (its cache folder's name),
     the shape decoder's version (semkp.shape.decode.DECODER_VERSION) and, when on, the
-    mirror averaging of the heats (semkp.inference.mirror). A raw file
+    mirror averaging of the heats (semkp.models.mirror). A raw file
     whose key differs (another file under the same label, a preset that moved, a
     decoder that now decodes otherwise) is scored again rather than read back."""
     import hashlib
@@ -161,7 +161,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         log: Callable = print, randomized: str = "randomized", mirror: bool = True) -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
     module docstring and return transfer.json's dict. `mirror`: heats averaged with the
-    mirrored scan's (semkp.inference.mirror; False: the single pass)."""
+    mirrored scan's (semkp.models.mirror; False: the single pass)."""
     from semkp.inference import load_model
     from semkp.transfer.report import write_report
     if not ckpts:
