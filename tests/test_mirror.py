@@ -102,3 +102,15 @@ def test_the_transfer_flag_is_checked():
     assert _bool("true", "mirror") and not _bool("False", "mirror")
     with pytest.raises(SemkpError, match="mirror=maybe: expected true or false"):
         _bool("maybe", "mirror")
+
+
+def test_predict_says_which_heat_it_decoded(tiny_ckpt, tmp_path):
+    from semkp.inference.predict import predict_path
+    scan = sorted((tiny_ckpt["root"] / "test").rglob("*.npz"))[0]
+    for mirror in (True, False):
+        out = tmp_path / str(mirror)
+        s = predict_path(tiny_ckpt["ckpt"], scan, out, progress=False, log=lambda s: None,
+                         png=False, mirror=mirror)
+        assert s.done == 1
+        info = json.loads(next(out.glob("*.json")).read_text())
+        assert info["mirror"] is mirror

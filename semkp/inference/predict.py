@@ -140,6 +140,7 @@ class ScanPrediction:
     seconds: float = 0.0
     spread: np.ndarray | None = None   # (m,) metres, the tta views' spread (tta > 1)
     tta: int = 1
+    mirror: bool = False               # heats averaged with the mirrored scan's (semkp.models.mirror)
     method: str = "refined"            # the extraction used (method=auto resolved)
     plausibility: float | None = None  # the decoder's energy of the keypoints (None: no shape model)
     shape_d2: float | None = None      # their d2 under the shape model alone (None: none)
@@ -166,7 +167,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
             "low_confidence_threshold": float(threshold),
-            "low_confidence_source": threshold_source, "tta": int(p.tta),
+            "low_confidence_source": threshold_source, "tta": int(p.tta), "mirror": bool(p.mirror),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
             "keypoints": kps}
 
@@ -237,7 +238,7 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
     return ScanPrediction(name=path.stem, source=path, points=pts, heat=heat,
                           keypoints=r["keypoints"], confidence=r["confidence"], peak=peak,
                           n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0,
-                          spread=r["spread"], tta=r["k"], method=r["method"],
+                          spread=r["spread"], tta=r["k"], mirror=bool(predictor.mirror), method=r["method"],
                           plausibility=r["plausibility"], shape_d2=r.get("shape_d2"),
                           placed=r["placed"])
 

@@ -12,7 +12,10 @@ The second uncertainty is the spread: each view's own keypoints (extracted on it
 points, mapped back to the original frame and labels) scatter around their mean by a
 root mean square distance (`semkp.inference.uncertainty.keypoint_spread`).
 
-K = 1 returns the single pass itself (`Predictor.predict`), bit for bit.
+K = 1 returns the single pass itself (`Predictor.predict`), bit for bit. Each view goes
+through `Predictor.predict`, so with the predictor's `mirror` on (the default) every
+view's heat is already averaged with its mirror image's (semkp.models.mirror); the
+mirrored views here then look at a mirrored subset, which differs from view 0's points.
 """
 from __future__ import annotations
 
