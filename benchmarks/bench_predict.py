@@ -2,7 +2,8 @@
 loading excluded, <= 1 s for either backbone).
 
 Times `Predictor.predict` (the call predict makes per scan: neighbourhood search,
-forward in eval mode under inference_mode, keypoint extraction and confidence) on the
+forward in eval mode under inference_mode, keypoint extraction and confidence), with the
+mirror averaging (two passes, the default) and without it, on the
 toy animal of bench_pointnet2 (median spacing like a real scan's), for each backbone at
 its conf/backbone/*.yaml defaults and both extractions, and splits the time into the
 neighbourhood search (`make_precompute()`) and the rest. Weights are random: the cost
@@ -77,13 +78,16 @@ def main(argv=None) -> int:
         pred = make_predictor(bb, args.device, args.points)
         pre = pred.net.make_precompute()
         t_nb = _times(lambda: pre(pts[None]), args.repeat)
-        for method in ("argmax", "refined"):
-            med, mn, cpu = _times(lambda: pred.predict(pts, method), args.repeat, sync=sync)
-            rows.append([bb, method, med, mn, cpu, t_nb[1], "yes" if mn <= 1.0 else "NO"])
+        for mirror in (True, False):  # the default (two passes, semkp.models.mirror) and one
+            pred.mirror = mirror
+            for method in ("argmax", "refined"):
+                med, mn, cpu = _times(lambda: pred.predict(pts, method), args.repeat, sync=sync)
+                rows.append([bb, "yes" if mirror else "no", method, med, mn, cpu, t_nb[1],
+                             "yes" if mn <= 1.0 else "NO"])
     print(f"{machine()}, torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"device {args.device}, load avg {os.getloadavg()[0]:.2f}; {args.points} points, "
           f"{args.repeat} runs")
-    print(table(["backbone", "keypoints", "median s", "min s", "CPU s", "of which search (min) s",
+    print(table(["backbone", "mirror", "keypoints", "median s", "min s", "CPU s", "search, one pass (min) s",
                  "<= 1 s"], rows))
     return 0
 
