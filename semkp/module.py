@@ -20,6 +20,7 @@ from torchmetrics import MeanMetric, MinMetric
 
 from semkp.errors import SemkpError
 from semkp.inference.metrics import KeypointError
+from semkp.models.mirror import network_heat
 
 
 def rng_states() -> dict:
@@ -288,12 +289,10 @@ class KeypointModule(L.LightningModule):
         self._log_heat_image()
 
     def test_step(self, batch: dict, batch_idx: int) -> None:
-        heat, loss = self._step(batch)
-        if self._test_perm is not None:  # the heat (loss, keypoints) as inference has it
-            from semkp.models.mirror import mirror_points
-            perm = torch.as_tensor(self._test_perm, dtype=torch.long, device=heat.device)
-            heat = 0.5 * (heat + self.net(mirror_points(batch["points"]), None).index_select(-1, perm))
-            loss = nn.functional.mse_loss(heat, batch["target"])
+        # the heat (its loss, its keypoints) as inference has it: mirror-averaged (test_mirror)
+        heat = network_heat(self.net, batch["points"], batch.get("nbrs") or None, self._test_perm,
+                            mirror=self._test_perm is not None)
+        loss = nn.functional.mse_loss(heat, batch["target"])
         b = batch["points"].shape[0]
         self.test_loss(loss, weight=b)
         self.test_kp.update(heat, batch["points"], batch["keypoints"])

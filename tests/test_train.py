@@ -25,12 +25,19 @@ BACKBONE = {
 }
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
-    """One generated tiny data set for the whole session (SEMKP_CACHE for subprocesses)."""
+    """One generated tiny data set for this module's tests (SEMKP_CACHE for subprocesses),
+    the variable restored afterwards: conf/paths reads it, so a leak would move every
+    config composed later (tests/test_config_layout.py's snapshot)."""
     d = tmp_path_factory.mktemp("semkp_cache")
+    old = os.environ.get("SEMKP_CACHE")
     os.environ["SEMKP_CACHE"] = str(d)
-    return d
+    yield d
+    if old is None:
+        os.environ.pop("SEMKP_CACHE", None)
+    else:
+        os.environ["SEMKP_CACHE"] = old
 
 
 def _cfg(out: Path, cache: Path, overrides: list[str]):
