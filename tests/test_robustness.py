@@ -100,6 +100,29 @@ def test_summary_rows_by_hand():
     assert k["flagged_affected"] == 0.5 and k["pck10"] == pytest.approx(5 / 6)
     assert k["auroc"] == 1.0  # the one bad keypoint has the lowest heat
     assert math.isnan(rows[0]["rmse_affected_cm"]) and math.isnan(rows[0]["auroc"])
+    # one scan: every resample is that scan, so the interval is the ratio itself
+    assert k["ratio_affected"] == pytest.approx(k["rmse_affected_cm"] / k["rmse_affected_clean_cm"])
+    assert k["ratio_affected_low"] == pytest.approx(k["ratio_affected"]) == k["ratio_affected_high"]
+    assert "ratio_affected" not in rows[0]   # clean: nothing affected
+
+
+def test_the_occlusion_ratio_interval_resamples_scans():
+    from semkp.robustness.metrics import goal_lines, ratio_interval
+    one = np.array([1, 0, 0, 0, 0, 0], bool)
+    clean, faulted = {}, []
+    # scan s0 doubles its affected error, s1 triples it; clean errors 1 cm everywhere;
+    # drop_keypoint gives a scan several inputs: s0 two, s1 one
+    for name, k, inputs in (("s0", 2.0, 2), ("s1", 3.0, 1)):
+        clean[name] = Record("clean", "-", 0, name, "", np.ones(6), np.ones(6), np.zeros(6, bool))
+        for _ in range(inputs):
+            faulted.append(Record("drop_keypoint", "2 cameras", 1, name, "", np.full(6, k), np.ones(6), one))
+    r = ratio_interval(faulted, clean)
+    # all inputs: sqrt((4 + 4 + 9) / 3) / 1; resamples of scans only: s0 alone 2, s1 alone 3
+    assert r["ratio_affected"] == pytest.approx(math.sqrt(17 / 3))
+    assert r["ratio_affected_low"] == pytest.approx(2.0) and r["ratio_affected_high"] == pytest.approx(3.0)
+    rows = summarize(list(clean.values()) + faulted, threshold=0.6)
+    line = goal_lines(rows)[0]
+    assert "= 2.38 x clean" in line and "95 % interval 2.00-3.00 over scans" in line and "not met" in line
 
 
 def test_cli_sugar_becomes_hydra_overrides():

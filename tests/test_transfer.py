@@ -13,7 +13,8 @@ from semkp.errors import SemkpError
 from semkp.synthetic.config import load_preset, parse_config
 from semkp.synthetic.params import sample_animal
 from semkp.transfer.collections import BY_NAME, FACTORS, REFERENCE, collection_config, pick
-from semkp.transfer.run import _load_raw, main, parse_args, run
+from semkp.transfer.paired import paired_difference, tally
+from semkp.transfer.run import _load_raw, main, parse_args, rerender, run
 
 
 @pytest.fixture(scope="module")
@@ -104,6 +105,22 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     assert json.loads(stored)["decoder_version"] == DECODER_VERSION
     older = json.dumps({**json.loads(stored), "decoder_version": DECODER_VERSION - 1}, sort_keys=True)
     assert _load_raw(tmp_path / "raw/tiny.npz", chosen, older) is None
+    # the decoder against refined, paired over the same scans, in the json and the report
+    vs = per["far_side"]["shape"]["vs_refined"]
+    assert vs["low_cm"] <= vs["diff_cm"] <= vs["high_cm"]
+    assert vs["diff_cm"] == pytest.approx(per["far_side"]["shape"]["rmse_cm"]
+                                          - per["far_side"]["refined"]["rmse_cm"])
+    t = res["decoder_vs_refined"]["tiny"]
+    assert t["better"] + t["worse"] + t["unresolved"] == 2  # the two collections beside the reference
+    assert "## The shape decoder against refined, paired" in md
+    # the report re-rendered from transfer.json and raw/ alone gives the same numbers
+    (tmp_path / "transfer.md").unlink()
+    again = rerender(tmp_path, log=lambda s: None)
+    assert json.dumps(again["scores"], default=float) == json.dumps(res["scores"], default=float)
+    assert (tmp_path / "transfer.md").read_text() == md
+    with pytest.raises(SemkpError, match="no transfer.json to re-render"):
+        rerender(tmp_path / "nowhere")
+    assert main([f"report={tmp_path}", "ckpt=x"]) == 1   # report= takes no other argument
     # raw scores from before the plausibility was the decoder's energy (no shape_d2, no
     # key) are scored again, not read back as energies
     z = dict(np.load(tmp_path / "raw/tiny.npz"))
@@ -117,3 +134,32 @@ def tiny_ckpt(tmp_path_factory):
     sys.path.insert(0, str(Path(__file__).parent))
     from test_predict import make_tiny_checkpoint
     return make_tiny_checkpoint(tmp_path_factory)
+
+
+def test_a_paired_difference_by_hand():
+    a = np.linspace(1.0, 8.0, 24 * 6).reshape(24, 6)
+    same = paired_difference(a, a.copy())
+    assert same == {"diff_cm": 0.0, "low_cm": 0.0, "high_cm": 0.0, "verdict": "unresolved"}
+    # halving every error halves the RMSE of every resample: better, the interval inside
+    # minus half the RMSE of the best and the worst scan
+    half = paired_difference(a, a / 2)
+    rmse = np.sqrt(np.mean(a ** 2))
+    assert half["diff_cm"] == pytest.approx(-rmse / 2) and half["verdict"] == "better"
+    scan = np.sqrt(np.mean(a ** 2, axis=1))
+    assert -scan.max() / 2 <= half["low_cm"] <= half["high_cm"] <= -scan.min() / 2
+    assert paired_difference(a / 2, a)["verdict"] == "worse"
+    # one scan of 24 better, the rest equal: a third of the resamples leave it out
+    # ((23/24)^24 = 0.36), so the interval reaches 0 and the collection cannot tell
+    ones = np.ones((24, 6))
+    one = ones.copy()
+    one[0] = 0.0
+    d = paired_difference(ones, one)
+    assert d["diff_cm"] == pytest.approx(np.sqrt(23 / 24) - 1) and d["high_cm"] == 0.0
+    assert d["verdict"] == "unresolved"
+    t = tally([half, same, d])
+    assert (t["better"], t["worse"], t["unresolved"], t["lower_point_estimate"]) == (1, 0, 2, 2)
+    assert t["mean_diff_cm"] == pytest.approx((half["diff_cm"] + d["diff_cm"]) / 3)
+    with pytest.raises(SemkpError, match=r"one shape, got \(24, 6\) and \(23, 6\)"):
+        paired_difference(a, a[1:])
+    with pytest.raises(SemkpError, match="level=1.5"):
+        paired_difference(a, a, level=1.5)

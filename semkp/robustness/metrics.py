@@ -4,7 +4,8 @@ This module holds what is computed from the scored inputs (`Record`s of
 semkp.robustness.run): `summarize` gives, per (fault, severity), the RMSE of all and of
 the affected keypoints (and of the same keypoints clean), PCK, mean peak heat, the share
 flagged below the low-confidence threshold and the AUROC of 1 - peak heat for large
-errors (and the TTA numbers); `goal_lines` checks the occluded keypoints against the
+errors (and the TTA numbers), and for the affected keypoints their RMSE over the clean
+one with a bootstrap interval over scans (`ratio_interval`); `goal_lines` checks the occluded keypoints against the
 issue's goal; `_f` formats a number or n/a for those lines and the tables.
 """
 from __future__ import annotations
@@ -57,9 +58,47 @@ def summarize(records: Sequence[Record], threshold: float, pck_cm: Sequence[floa
             row.update(tta_rmse_all_cm=rms(te), tta_rmse_affected_cm=rms(te[a]),
                        tta_auroc_heat=auroc(1.0 - tc, te > error_cm),
                        tta_auroc_spread=auroc(sp, te > error_cm))
+        if a.any() and ce.size:
+            row.update(ratio_interval([r for r in rs if r.scan in clean], clean))
         row["notes"] = dict((notes or {}).get((fault, severity), {}))
         rows.append(row)
     return rows
+
+
+#: Bootstrap resamples of the scans for the ratio's interval.
+N_BOOT = 2000
+
+
+def ratio_interval(rs: Sequence[Record], clean: Mapping[str, Record], n_boot: int = N_BOOT,
+                   seed: int = 0, level: float = 0.95) -> dict:
+    """The affected keypoints' RMSE over the same keypoints' clean RMSE, and its `level`
+    percentile-bootstrap interval resampling scans (every input of a scan together: a
+    scan's faulted inputs share its animal and its clean errors). The ratio is the
+    occlusion goal's number; on a few dozen scans its interval spans about +-0.1-0.2,
+    which says how far a ratio near the goal is from it. rs: the records of one
+    (fault, severity) whose scan is in `clean` -> {ratio_affected, ratio_affected_low,
+    ratio_affected_high}; NaN where there is nothing to resample."""
+    scans = sorted({r.scan for r in rs})
+    at = {s: i for i, s in enumerate(scans)}
+    sq, n, csq, cn = (np.zeros(len(scans)) for _ in range(4))
+    for r in rs:                     # one row of sums per scan (records, not points)
+        i, a = at[r.scan], r.affected
+        sq[i] += float(np.sum(r.errors[a] ** 2))
+        n[i] += int(a.sum())
+        csq[i] += float(np.sum(clean[r.scan].errors[a] ** 2))
+        cn[i] += int(a.sum())
+    nan = {"ratio_affected": math.nan, "ratio_affected_low": math.nan, "ratio_affected_high": math.nan}
+    if not n.sum() or not csq.sum():
+        return nan
+    ratio = lambda idx: np.sqrt(sq[idx].sum(-1) / n[idx].sum(-1)) / np.sqrt(csq[idx].sum(-1) / cn[idx].sum(-1))
+    idx = np.random.default_rng(seed).integers(0, len(scans), (int(n_boot), len(scans)))
+    with np.errstate(invalid="ignore", divide="ignore"):   # a resample of unaffected scans only
+        boot = ratio(idx)
+    boot = boot[np.isfinite(boot)]
+    tail = 100.0 * (1.0 - level) / 2.0
+    low, high = np.percentile(boot, [tail, 100.0 - tail]) if boot.size else (math.nan, math.nan)
+    return {"ratio_affected": float(ratio(np.arange(len(scans)))),
+            "ratio_affected_low": float(low), "ratio_affected_high": float(high)}
 
 
 def goal_lines(rows: Sequence[dict], recall: float = FLAG_RECALL) -> list[str]:
@@ -71,8 +110,10 @@ def goal_lines(rows: Sequence[dict], recall: float = FLAG_RECALL) -> list[str]:
             continue
         ratio = r["rmse_affected_cm"] / r["rmse_affected_clean_cm"] if r["rmse_affected_clean_cm"] else math.nan
         ok = ratio <= 1.5 and r["flagged_affected"] >= recall
+        span = (f", 95 % interval {_f(r['ratio_affected_low'])}-{_f(r['ratio_affected_high'])} over scans"
+                if "ratio_affected_low" in r else "")
         out.append(f"drop_keypoint, {r['severity']}: occluded error {_f(r['rmse_affected_cm'], 1)} cm "
-                   f"= {ratio:.2f} x clean {_f(r['rmse_affected_clean_cm'], 1)} cm (goal <= 1.5), "
+                   f"= {ratio:.2f} x clean {_f(r['rmse_affected_clean_cm'], 1)} cm{span} (goal <= 1.5), "
                    f"{100 * r['flagged_affected']:.0f} % flagged (goal >= {100 * recall:.0f} %): "
                    f"{'met' if ok else 'not met'}")
     return out

@@ -65,8 +65,40 @@ def markdown(res: dict) -> str:
             if flags:
                 out += ["", scan_flags_line(flags, f" (by `{flags['method']}`) over the "
                                                    "out-of-distribution collections")]
+    out += paired_section(res)
     out.append("")
     return "\n".join(out)
+
+
+def paired_section(res: dict) -> list[str]:
+    """The shape decoder against refined per collection, paired over the same scans
+    (semkp.transfer.paired): shape - refined RMSE and its 95 % bootstrap interval; a
+    collection counts for one extraction only when the interval excludes zero."""
+    labels = [ck["label"] for ck in res["checkpoints"]
+              if "vs_refined" in res["scores"][ck["label"]][res["factors"][0]["name"]].get("shape", {})]
+    if not labels:
+        return []
+    out = ["", "## The shape decoder against refined, paired", "",
+           f"shape - refined RMSE (cm) over the same {res['scans_per_collection']} scans, with the "
+           "95 % interval of a bootstrap over scans. *better* / *worse*: the interval excludes 0; "
+           "otherwise the collection is too small to tell the two apart.", "",
+           "| factor | " + " | ".join(labels) + " |", "|" + "---|" * (len(labels) + 1)]
+    for f in res["factors"]:
+        cells = []
+        for label in labels:
+            d = res["scores"][label][f["name"]]["shape"]["vs_refined"]
+            word = "" if d["verdict"] == "unresolved" else f" *{d['verdict']}*"
+            cells.append(f"{d['diff_cm']:+.2f} [{d['low_cm']:+.2f}, {d['high_cm']:+.2f}]{word}")
+        out.append(f"| {f['name']} | " + " | ".join(cells) + " |")
+    out.append("")
+    for label in labels:
+        t = res.get("decoder_vs_refined", {}).get(label)
+        if t:
+            n = t["better"] + t["worse"] + t["unresolved"]
+            out.append(f"- {label}, over the {n} out-of-distribution collections: lower point estimate "
+                       f"on {t['lower_point_estimate']}; better on {t['better']}, worse on {t['worse']}, "
+                       f"unresolved on {t['unresolved']}; mean difference {t['mean_diff_cm']:+.3f} cm.")
+    return out
 
 
 def _fit_line(fit) -> str:

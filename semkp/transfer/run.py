@@ -4,6 +4,7 @@ training data), score every checkpoint on it with every keypoint extraction it h
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
         [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true]
+    python -m semkp.transfer report=DIR      # re-render DIR's report from its raw/ alone
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
 (ratio to the in-distribution collection, per factor) and OUT/raw/LABEL.npz (per scan and
@@ -132,14 +133,15 @@ def _save_raw(path: Path, per_factor: dict, key: str) -> None:
             np.savez_compressed(fh, **arrays)
 
 
-def _load_raw(path: Path, factors: Sequence[Factor], key: str) -> dict | None:
+def _load_raw(path: Path, factors: Sequence[Factor], key: str | None) -> dict | None:
     """The raw scores in `path`, or None when they must be computed (no file, another
     key: raw_key, a factor missing). A file written before raws were keyed has no key
-    (nor shape_d2, nor the energy as its plausibility), so it is scored again too."""
+    (nor shape_d2, nor the energy as its plausibility), so it is scored again too.
+    key None: any keyed file (re-rendering a finished report, `rerender`)."""
     if not path.is_file():
         return None
     z = np.load(path)
-    if "__key__" not in z.files or str(z["__key__"]) != key:
+    if "__key__" not in z.files or (key is not None and str(z["__key__"]) != key):
         return None
     out = {}
     for f in factors:
@@ -194,23 +196,78 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
                 log(f"transfer: {label} on {f.name}")
                 raw[f.name] = score_collection(predictor, folders[f.name], seed)
             _save_raw(raw_path, raw, key)
-        names = list(predictor.schema.names)
-        per = {f.name: summarize(raw[f.name], names) for f in chosen}
-        ref = per[REFERENCE]
-        for fname, d in per.items():
-            for method, s in d.items():
-                s["ratio"] = s["rmse_cm"] / ref[method]["rmse_cm"]
         results["checkpoints"].append({"label": label, "checkpoint": _shown_path(predictor.path),
                                        "backbone": predictor.meta["backbone"].get("_target_"),
                                        "has_shape_model": predictor.decoder is not None,
                                        "shape_decoder_fit": predictor.meta.get("shape_decoder_fit")})
-        results["scores"][label] = per
+        results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
-    results["union_flags"] = union_flags(raw_all, chosen)
+    add_pooled(results, raw_all, chosen)
+    write_report(results, out)
+    return results
+
+
+def collection_scores(raw: dict, factors: Sequence[Factor], names: Sequence[str]) -> dict:
+    """One checkpoint's raw scores -> {factor: {method: summarize's numbers + ratio}},
+    and, where it has a shape decoder, {factor: {"shape": {"vs_refined": the paired
+    difference shape - refined (semkp.transfer.paired)}}}."""
+    from semkp.transfer.paired import paired_difference
+    per = {f.name: summarize(raw[f.name], names) for f in factors}
+    ref = per[REFERENCE]
+    for fname, d in per.items():
+        for method, s in d.items():
+            s["ratio"] = s["rmse_cm"] / ref[method]["rmse_cm"]
+        errs = raw[fname]["errors"]
+        if "shape" in errs and "refined" in errs:
+            d["shape"]["vs_refined"] = paired_difference(errs["refined"], errs["shape"])
+    return per
+
+
+def add_pooled(results: dict, raw_all: dict, factors: Sequence[Factor]) -> None:
+    """The numbers pooled over collections, into `results`: the scan flags over the
+    out-of-distribution collections at 10 and 8 cm, and per checkpoint with a shape
+    decoder the tally of its paired differences against refined there."""
+    from semkp.transfer.paired import tally
+    results["union_flags"] = union_flags(raw_all, factors)
     # at 10 cm a checkpoint has a handful of bad scans of ~500; 8 cm has several times
     # as many, so the two AUROCs together say how much one scan moves the first
-    results["union_flags_8cm"] = union_flags(raw_all, chosen, limit_cm=8.0)
+    results["union_flags_8cm"] = union_flags(raw_all, factors, limit_cm=8.0)
+    results["decoder_vs_refined"] = {}
+    for label, per in results["scores"].items():
+        rows = [per[f.name]["shape"]["vs_refined"] for f in factors
+                if f.name != REFERENCE and "vs_refined" in per[f.name].get("shape", {})]
+        if rows:
+            results["decoder_vs_refined"][label] = tally(rows)
+
+
+def rerender(out: str | Path, log: Callable = print) -> dict:
+    """Rebuild OUT's report from its transfer.json and raw/ alone, with no checkpoint
+    or collection at hand: every number derived from the per-scan errors is computed
+    again (after a change to the report, say). The raw files are those the run that
+    wrote transfer.json left beside it."""
+    from semkp.transfer.report import write_report
+    out = Path(out)
+    path = out / "transfer.json"
+    if not path.is_file():
+        raise SemkpError(f"transfer: {path}: no transfer.json to re-render")
+    try:
+        results = json.loads(path.read_text())
+        chosen = pick(",".join(f["name"] for f in results["factors"] if f["name"] != REFERENCE))
+        labels = [c["label"] for c in results["checkpoints"]]
+    except (ValueError, KeyError, TypeError) as e:
+        raise SemkpError(f"transfer: {path}: not a transfer report ({e})") from None
+    raw_all = {}
+    for label in labels:
+        raw = _load_raw(out / "raw" / f"{label}.npz", chosen, None)
+        if raw is None:
+            raise SemkpError(f"transfer: {out / 'raw' / (label + '.npz')}: missing, unkeyed or "
+                             "lacking a collection of transfer.json")
+        names = list(results["scores"][label][REFERENCE]["refined"]["per_keypoint_cm"])
+        results["scores"][label] = collection_scores(raw, chosen, names)
+        raw_all[label] = raw
+    add_pooled(results, raw_all, chosen)
     write_report(results, out)
+    log(f"transfer: re-rendered {out}/transfer.md from {len(labels)} raw file(s)")
     return results
 
 
@@ -253,7 +310,7 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
     known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
-             "randomized", "mirror"}
+             "randomized", "mirror", "report"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -281,6 +338,11 @@ def main(argv: Sequence[str]) -> int:
     err = lambda s: print(s, file=sys.stderr)
     try:
         o = parse_args(argv)
+        if "report" in o:
+            if o["ckpt"] or set(o) - {"ckpt", "label", "report"} or o["label"]:
+                raise SemkpError("transfer: report=DIR re-renders a finished run and takes no other argument")
+            rerender(o["report"], log=err)
+            return 0
         res = run(o["ckpt"], o["label"], o.get("factors", "all"), int(o.get("scans", 24)),
                   o.get("preset", "default"), o.get("out", "experiments/transfer"),
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
