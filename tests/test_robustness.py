@@ -106,6 +106,23 @@ def test_summary_rows_by_hand():
     assert "ratio_affected" not in rows[0]   # clean: nothing affected
 
 
+def test_the_plausibility_of_faulted_inputs_against_clean_by_hand():
+    from semkp.robustness.metrics import input_flags
+    z = np.zeros(6, bool)
+    rec = lambda fault, scan, err, pl: Record(fault, "-" if fault == "clean" else "1", 0 if fault == "clean" else 1,
+                                             scan, "", np.full(6, float(err)), np.full(6, 0.8), z, plausibility=pl)
+    rs = [rec("clean", "a", 1, 1.0), rec("clean", "b", 2, 2.0),
+          rec("row", "a", 12, 4.0), rec("row", "b", 3, 1.5)]
+    rows = summarize(rs, threshold=0.6)
+    assert rows[0]["plausibility_mean"] == 1.5 and "auroc_plausibility_vs_clean" not in rows[0]
+    # faulted 4.0 and 1.5 against clean 1.0 and 2.0: 3 of the 4 pairs ordered right
+    assert rows[1]["plausibility_mean"] == 2.75 and rows[1]["auroc_plausibility_vs_clean"] == 0.75
+    f = input_flags(rs)
+    assert (f["n_scans"], f["n_bad"]) == (4, 1) and f["auroc_plausibility"] == 1.0  # 12 cm, most implausible
+    assert math.isnan(f["auroc_peak_heat"]) or f["auroc_peak_heat"] == 0.5   # every heat 0.8: no order
+    assert input_flags([rec("clean", "a", 1, None)]) is None                # no shape model
+
+
 def test_the_occlusion_ratio_interval_resamples_scans():
     from semkp.robustness.metrics import goal_lines, ratio_interval
     one = np.array([1, 0, 0, 0, 0, 0], bool)
@@ -227,13 +244,18 @@ def test_robustness_cli_with_two_checkpoints_writes_tables_and_plots(tiny, tmp_p
         assert dk["inputs"] == 4 * 6 and dk["affected"] == 4 * 6  # each keypoint occluded once
         for row in ck["rows"]:
             assert row["rmse_all_cm"] > 0 and 0 <= row["pck10"] <= 1
+        # the tiny models carry a shape model: its energy per input, and as a flag
+        assert all("plausibility_mean" in row for row in ck["rows"])
+        assert ck["input_flags"]["n_scans"] == sum(row["inputs"] for row in ck["rows"])
+        assert dk["ratio_affected_low"] <= dk["ratio_affected"] <= dk["ratio_affected_high"]
     md = (out / "robustness.md").read_text()
+    assert "AUROC vs clean" in md and "Inputs with RMSE > 10 cm among the clean and faulted" in md
     assert md.count("| drop_keypoint | 2 cameras |") == 2 + 1  # two tables and the comparison
     assert "## Comparison" in md and "Goal (issue 13)" in md
     with open(out / "instances.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     n_inputs = sum(row["inputs"] for ck in res["checkpoints"] for row in ck["rows"])
-    assert len(rows) == n_inputs * 6
+    assert len(rows) == n_inputs * 6 and all(r["plausibility"] for r in rows)
     assert (out / "fault_kick.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "robustness: 4 scans, 2 checkpoint(s)" in r.stdout
 

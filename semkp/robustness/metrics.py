@@ -5,7 +5,9 @@ semkp.robustness.run): `summarize` gives, per (fault, severity), the RMSE of all
 the affected keypoints (and of the same keypoints clean), PCK, mean peak heat, the share
 flagged below the low-confidence threshold and the AUROC of 1 - peak heat for large
 errors (and the TTA numbers), and for the affected keypoints their RMSE over the clean
-one with a bootstrap interval over scans (`ratio_interval`); `goal_lines` checks the occluded keypoints against the
+one with a bootstrap interval over scans (`ratio_interval`), and with a shape model
+the mean plausibility and its AUROC for telling the faulted inputs from the clean ones;
+`input_flags` pools every input for the plausibility as a flag of bad inputs; `goal_lines` checks the occluded keypoints against the
 issue's goal; `_f` formats a number or n/a for those lines and the tables.
 """
 from __future__ import annotations
@@ -60,9 +62,30 @@ def summarize(records: Sequence[Record], threshold: float, pck_cm: Sequence[floa
                        tta_auroc_spread=auroc(sp, te > error_cm))
         if a.any() and ce.size:
             row.update(ratio_interval([r for r in rs if r.scan in clean], clean))
+        if rs[0].plausibility is not None:
+            pl = np.array([r.plausibility for r in rs], np.float64)
+            row["plausibility_mean"] = mean(pl)
+            if fault != CLEAN.name and clean:
+                # does the fault make a scan less plausible than the clean scans are?
+                cl = np.array([r.plausibility for r in clean.values()], np.float64)
+                row["auroc_plausibility_vs_clean"] = auroc(np.concatenate([pl, cl]), np.concatenate(
+                    [np.ones(pl.size, bool), np.zeros(cl.size, bool)]))
         row["notes"] = dict((notes or {}).get((fault, severity), {}))
         rows.append(row)
     return rows
+
+
+def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dict | None:
+    """How well a per-input score flags inputs (clean and faulted together) whose RMSE
+    over all keypoints exceeds limit_cm: semkp.inference.evaluate.scan_flags (the
+    plausibility against the lowest peak heat). None without a shape model."""
+    from semkp.inference.evaluate import BAD_SCAN_CM, scan_flags
+    if not records or records[0].plausibility is None:
+        return None
+    rmse = np.array([np.sqrt(np.mean(r.errors ** 2)) for r in records])
+    return scan_flags(rmse, np.stack([r.confidence for r in records]),
+                      np.array([r.plausibility for r in records], np.float64),
+                      BAD_SCAN_CM if limit_cm is None else limit_cm)
 
 
 #: Bootstrap resamples of the scans for the ratio's interval.

@@ -20,7 +20,7 @@ import numpy as np
 
 from semkp import io
 from semkp.inference import Predictor, low_confidence_of
-from semkp.robustness.metrics import _f, goal_lines, summarize
+from semkp.robustness.metrics import _f, goal_lines, input_flags, summarize
 from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Options, Record, run_faults
 
 
@@ -29,10 +29,12 @@ def table(rows: Sequence[dict], pck_cm: Sequence[float] = DEFAULT_PCK_CM) -> str
     """The markdown table of one checkpoint's rows."""
     p10 = f"pck{float(max(pck_cm)):g}" if pck_cm else None
     tta = any("tta_rmse_all_cm" in r for r in rows)
+    plaus = any("plausibility_mean" in r for r in rows)
     head = ["fault", "severity", "inputs", "RMSE all [cm]", "RMSE affected [cm]", "(clean)",
             *([f"PCK@{float(max(pck_cm)):g} all"] if p10 else []), "heat affected", "(clean)",
             "flagged affected", "AUROC", *(["TTA RMSE all", "TTA RMSE affected", "TTA AUROC heat",
-                                            "TTA AUROC spread"] if tta else []), "note"]
+                                            "TTA AUROC spread"] if tta else []),
+            *(["plausibility", "AUROC vs clean"] if plaus else []), "note"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         note = "; ".join(f"{k} ({v} input{'s' if v > 1 else ''})" for k, v in r["notes"].items())
@@ -43,6 +45,8 @@ def table(rows: Sequence[dict], pck_cm: Sequence[float] = DEFAULT_PCK_CM) -> str
         if tta:
             vals += [_f(r.get("tta_rmse_all_cm")), _f(r.get("tta_rmse_affected_cm")),
                      _f(r.get("tta_auroc_heat"), 3), _f(r.get("tta_auroc_spread"), 3)]
+        if plaus:
+            vals += [_f(r.get("plausibility_mean")), _f(r.get("auroc_plausibility_vs_clean"), 3)]
         vals.append(note.replace("|", "\\|"))
         lines.append("| " + " | ".join(vals) + " |")
     return "\n".join(lines)
@@ -58,7 +62,10 @@ def render(results: Sequence[dict], opt: Options, source: str, n_scans: int) -> 
            "one; recalibrated: all; strays and cut: the leg tops); *(clean)*: the same keypoints "
            "of the same scans without the fault. *Flagged*: peak heat below the checkpoint's "
            f"low-confidence threshold. *AUROC*: of 1 - peak heat for \"error > {opt.error_cm:g} "
-           "cm\" over all keypoints (0.5: chance). Definitions: `semkp/robustness/faults.py`.", ""]
+           "cm\" over all keypoints (0.5: chance). With a shape model, *plausibility*: the mean "
+           "decoder energy of the inputs (higher: less like an animal), and *AUROC vs clean*: of "
+           "it for telling this fault's inputs from the clean scans (0.5: the fault does not show). "
+           "Definitions: `semkp/robustness/faults.py`.", ""]
     for res in results:
         out += [f"## {res['label']}", "",
                 f"`{res['checkpoint']}`; low-confidence threshold {res['threshold']:.3f} "
@@ -66,6 +73,10 @@ def render(results: Sequence[dict], opt: Options, source: str, n_scans: int) -> 
         goals = goal_lines(res["rows"], opt.recall)
         if goals:
             out += ["Goal (issue 13): " + "; ".join(goals) + ".", ""]
+        if res.get("input_flags"):
+            from semkp.inference.evaluate import scan_flags_line
+            out += [scan_flags_line(res["input_flags"], " among the clean and faulted inputs")
+                    .replace("Scans with", "Inputs with"), ""]
     if len(results) > 1:
         head = ["fault", "severity", *[f"{r['label']}: RMSE affected / flagged" for r in results]]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -120,6 +131,9 @@ def instances_csv(results: Sequence[dict], records: Sequence[Sequence[Record]], 
     tta = any(r.tta_errors is not None for rs in records for r in rs)
     if tta:
         head += ["tta_error_cm", "tta_confidence", "spread_cm"]
+    plaus = any(r.plausibility is not None for rs in records for r in rs)
+    if plaus:
+        head.append("plausibility")   # the input's, repeated on each of its keypoints' rows
     lines = [",".join(head)]
     q = lambda s: '"' + str(s).replace('"', '""') + '"'
     for res, rs in zip(results, records):
@@ -131,6 +145,8 @@ def instances_csv(results: Sequence[dict], records: Sequence[Sequence[Record]], 
                      str(int(r.confidence[j] < t))]
                 if tta:
                     v += [f"{r.tta_errors[j]:.4f}", f"{r.tta_confidence[j]:.5f}", f"{r.spread[j]:.4f}"]
+                if plaus:
+                    v.append("" if r.plausibility is None else f"{r.plausibility:.4f}")
                 lines.append(",".join(v))
     return "\n".join(lines) + "\n"
 
@@ -171,7 +187,8 @@ def evaluate_checkpoints(predictors: Sequence[Predictor], labels: Sequence[str],
         results.append({"label": label, "checkpoint": str(pred.path), "threshold": thr,
                         "threshold_source": src,
                         "calibration": pred.meta.get("low_confidence_calibration"),
-                        "rows": summarize(rs, thr, opt.pck_cm, opt.error_cm, notes)})
+                        "rows": summarize(rs, thr, opt.pck_cm, opt.error_cm, notes),
+                        "input_flags": input_flags(rs)})
     n_scans = len({r.scan for rs in records for r in rs})
     md = render(results, opt, source, n_scans)
     names = list(opt.fault_settings.schema.names)

@@ -110,13 +110,15 @@ class Record:
     tta_errors: np.ndarray | None = None
     tta_confidence: np.ndarray | None = None
     spread: np.ndarray | None = None   # cm
+    plausibility: float | None = None  # the decoder's energy of the input (None: no shape model)
 
 
 def score_input(predictor: Predictor, scan: Scan, truth: np.ndarray, opt: Options,
                 name: str) -> dict:
     """Predict one (faulted) scan as `semkp.predict` would (a larger scan subsampled to
     the model's n_points, seeded by name) and score it against truth (m, 3) metres.
-    Returns errors (m,) cm, confidence (m,), and with tta > 1 tta_errors, tta_confidence,
+    Returns errors (m,) cm, confidence (m,), plausibility (the decoder's energy of the
+    single pass's configuration; None without a shape model), and with tta > 1 tta_errors, tta_confidence,
     spread (m,) cm. SemkpError if the scan is too small for the model."""
     from semkp.inference.tta import predict_views
     rows = input_rows(scan.n, name, predictor.n_points, predictor.min_points, opt.seed)
@@ -125,7 +127,8 @@ def score_input(predictor: Predictor, scan: Scan, truth: np.ndarray, opt: Option
                       name, opt.method, opt.radius)
     single = r["single"]
     err = lambda kp: np.linalg.norm(kp.astype(np.float64) - truth, axis=1) * 100.0
-    out = {"errors": err(single["keypoints"]), "confidence": single["confidence"].astype(np.float64)}
+    out = {"errors": err(single["keypoints"]), "confidence": single["confidence"].astype(np.float64),
+           "plausibility": single.get("plausibility")}
     if opt.tta > 1:
         out.update(tta_errors=err(r["keypoints"]), tta_confidence=r["confidence"].astype(np.float64),
                    spread=r["spread"] * 100.0)
@@ -170,7 +173,8 @@ def run_faults(predictors: Sequence[Predictor], scan_paths: Sequence[Path], opt:
                     out[i].append(Record(fault.name, fault.severity, fault.level, scan.name,
                                          "" if f is None else f.detail, s["errors"],
                                          s["confidence"], aff.copy(), s.get("tta_errors"),
-                                         s.get("tta_confidence"), s.get("spread")))
+                                         s.get("tta_confidence"), s.get("spread"),
+                                         s.get("plausibility")))
         bar.update(1)
     bar.close()
     return out, skipped
