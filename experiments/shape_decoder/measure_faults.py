@@ -4,7 +4,9 @@ One checkpoint, its scans clean and under drop_keypoint, row, strays and cut (co
 scored twice from the same heat: with the checkpoint's shape decoder (method shape) and
 without it (refined). The network runs once per input (a one-entry cache), so the two
 differ only in the decoding. Writes OUT/faults_LABEL.json: semkp.robustness's per
-(fault, severity) rows for each method.
+(fault, severity) rows for each method (since 2026-12-22's fourth session with the occlusion
+ratio's bootstrap interval and the plausibility per fault), and under "input_flags" the
+plausibility and the peak heat as flags of inputs with RMSE > 10 cm, per method.
 
     python experiments/shape_decoder/measure_faults.py CKPT LABEL [LIMIT]
 """
@@ -20,7 +22,7 @@ from hydra import compose, initialize_config_dir
 from semkp.cli import CONF_DIR
 from semkp.data import datamodule_for_checkpoint
 from semkp.inference import load_model
-from semkp.robustness.metrics import summarize
+from semkp.robustness.metrics import input_flags, summarize
 from semkp.robustness.run import Options, run_faults
 
 
@@ -54,10 +56,12 @@ def main(ckpt, label, limit=40):
     dm = datamodule_for_checkpoint(cfg.data, shape.meta)
     records, _ = run_faults([shape, refined], dm.files["test"], opt, log=lambda s: None)
     out = {m: summarize(r, 0.6) for m, r in zip(("shape", "refined"), records)}
+    # every input, clean and faulted: the plausibility as a flag of inputs > 10 cm off
+    out["input_flags"] = {m: input_flags(r) for m, r in zip(("shape", "refined"), records)}
     path = Path(__file__).parent / f"faults_{label}.json"
     path.write_text(json.dumps(out, indent=1, default=float) + "\n")
-    for m, rows in out.items():
-        for r in rows:
+    for m in ("shape", "refined"):
+        for r in out[m]:
             ratio = r["rmse_affected_cm"] / r["rmse_affected_clean_cm"] if r["affected"] else float("nan")
             print(f"{m:8s} {r['fault']:14s} {str(r['severity']):10s} all {r['rmse_all_cm']:.2f} "
                   f"affected {r['rmse_affected_cm']:.2f} (clean {r['rmse_affected_clean_cm']:.2f}, x{ratio:.2f})")
