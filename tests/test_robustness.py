@@ -119,6 +119,7 @@ def test_the_plausibility_of_faulted_inputs_against_clean_by_hand():
     assert rows[1]["plausibility_mean"] == 2.75 and rows[1]["auroc_plausibility_vs_clean"] == 0.75
     f = input_flags(rs)
     assert (f["n_scans"], f["n_bad"]) == (4, 1) and f["auroc_plausibility"] == 1.0  # 12 cm, most implausible
+    assert f["bad_by_fault"] == {"row 1": 1}                                # the one bad input's fault
     assert math.isnan(f["auroc_peak_heat"]) or f["auroc_peak_heat"] == 0.5   # every heat 0.8: no order
     assert input_flags([rec("clean", "a", 1, None)]) is None                # no shape model
 
@@ -247,6 +248,7 @@ def test_robustness_cli_with_two_checkpoints_writes_tables_and_plots(tiny, tmp_p
         # the tiny models carry a shape model: its energy per input, and as a flag
         assert all("plausibility_mean" in row for row in ck["rows"])
         assert ck["input_flags"]["n_scans"] == sum(row["inputs"] for row in ck["rows"])
+        assert sum(ck["input_flags"]["bad_by_fault"].values()) == ck["input_flags"]["n_bad"]
         assert dk["ratio_affected_low"] <= dk["ratio_affected"] <= dk["ratio_affected_high"]
     md = (out / "robustness.md").read_text()
     assert "AUROC vs clean" in md and "Inputs with RMSE > 10 cm among the clean and faulted" in md

@@ -82,10 +82,19 @@ def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dic
     from semkp.inference.evaluate import BAD_SCAN_CM, scan_flags
     if not records or records[0].plausibility is None:
         return None
+    limit = BAD_SCAN_CM if limit_cm is None else limit_cm
     rmse = np.array([np.sqrt(np.mean(r.errors ** 2)) for r in records])
-    return scan_flags(rmse, np.stack([r.confidence for r in records]),
-                      np.array([r.plausibility for r in records], np.float64),
-                      BAD_SCAN_CM if limit_cm is None else limit_cm)
+    out = scan_flags(rmse, np.stack([r.confidence for r in records]),
+                     np.array([r.plausibility for r in records], np.float64), limit)
+    # where the bad inputs come from: a flag's AUROC means little without it (a union
+    # whose bad inputs are all one fault measures the flag on that fault only)
+    bad_by = {}
+    for r, e in zip(records, rmse):
+        if e > limit:
+            key = f"{r.fault} {r.severity}"
+            bad_by[key] = bad_by.get(key, 0) + 1
+    out["bad_by_fault"] = dict(sorted(bad_by.items()))
+    return out
 
 
 #: Bootstrap resamples of the scans for the ratio's interval.

@@ -75,8 +75,13 @@ def render(results: Sequence[dict], opt: Options, source: str, n_scans: int) -> 
             out += ["Goal (issue 13): " + "; ".join(goals) + ".", ""]
         if res.get("input_flags"):
             from semkp.inference.evaluate import scan_flags_line
-            out += [scan_flags_line(res["input_flags"], " among the clean and faulted inputs")
-                    .replace("Scans with", "Inputs with"), ""]
+            flags = res["input_flags"]
+            line = (scan_flags_line(flags, " among the clean and faulted inputs")
+                    .replace("Scans with", "Inputs with"))
+            if flags.get("bad_by_fault"):
+                line += " The bad inputs by fault: " + ", ".join(
+                    f"{k} {n}" for k, n in flags["bad_by_fault"].items()) + "."
+            out += [line, ""]
     if len(results) > 1:
         head = ["fault", "severity", *[f"{r['label']}: RMSE affected / flagged" for r in results]]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
