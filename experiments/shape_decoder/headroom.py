@@ -14,7 +14,9 @@ are then decoded several ways, and per collection it prints the RMSE (cm) of:
 - hinge d0 / w: the shape term charged only past d0, weight * max(0, d2 - d0) / 2
   (plausible animals decoded by heat alone, only implausible ones pulled).
 The last lines pool the 20 out-of-distribution collections: mean RMSE, sets better
-than refined, largest ratio to the in-distribution collection, share > 10 cm off.
+than refined, largest ratio to the in-distribution collection, share > 10 cm off, and
+each variant against the stored decoder paired over the same scans (semkp.transfer.paired:
+sets better / worse beyond the 95 % bootstrap interval; the sets that are, listed after).
 `mirror=1`: each scan's heat is the average of its own and that of the scan mirrored in
 x about its mean x (channels relabelled by the flip permutation): mirror test-time
 augmentation. `cache=` keeps the candidates (a pickle) so that a second run skips the network. Any
@@ -145,8 +147,19 @@ def main(argv) -> int:
         "OOD sets where refined has >= 5 % > 10 cm: halved": lambda n: (
             f"{sum(np.mean(res[(f, n)] > 10) <= np.mean(res[(f, 'refined')] > 10) / 2 for f in heavy)} of {len(heavy)}"),
     }
+    from semkp.transfer.paired import paired_difference, tally
+    vs_shape = {n: tally([paired_difference(res[(f, "shape")], res[(f, n)]) for f in ood])
+                for n in names}
+    pooled["OOD sets better / worse than shape, paired 95 %"] = lambda n: (
+        f"{vs_shape[n]['better']} / {vs_shape[n]['worse']}")
     for label, fn in pooled.items():
         print(f"| **{label}** | " + " | ".join(fn(n) for n in names) + " |")
+    for n in names:   # where a variant differs from the stored decoder beyond the noise
+        for f in ood:
+            pd = paired_difference(res[(f, "shape")], res[(f, n)])
+            if n != "shape" and pd["verdict"] != "unresolved" and n not in ("oracle", "refined"):
+                print(f"  {n} vs shape on {f}: {pd['diff_cm']:+.2f} cm "
+                      f"[{pd['low_cm']:+.2f}, {pd['high_cm']:+.2f}] {pd['verdict']}")
     return 0
 
 
