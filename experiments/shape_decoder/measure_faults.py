@@ -8,14 +8,21 @@ differ only in the decoding. Writes OUT/faults_LABEL.json: semkp.robustness's pe
 ratio's bootstrap interval and the plausibility per fault), and under "input_flags" the
 plausibility and the peak heat as flags of inputs with RMSE > 10 cm, per method.
 
-    python experiments/shape_decoder/measure_faults.py CKPT LABEL [LIMIT]
+    python experiments/shape_decoder/measure_faults.py CKPT LABEL [LIMIT] [missing=H1,H2]
+
+`missing=` adds the checkpoint's decoder at other placement heats (methods
+"shape_missing_H", decoded from the same heats), and under "vs_shape" per (fault,
+severity) the affected keypoints' RMSE difference to the stored decoder with a 95 %
+bootstrap interval over scans (paired: the same inputs).
 """
 import copy
+import dataclasses
 import hashlib
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 from hydra import compose, initialize_config_dir
 
@@ -24,6 +31,7 @@ from semkp.data import datamodule_for_checkpoint
 from semkp.inference import load_model
 from semkp.robustness.metrics import input_flags, summarize
 from semkp.robustness.run import Options, run_faults
+from semkp.shape import ShapeDecoder
 
 
 class OnceNet(torch.nn.Module):
@@ -43,7 +51,30 @@ class OnceNet(torch.nn.Module):
         return self.cache[key]
 
 
-def main(ckpt, label, limit=40):
+def affected_difference(a, b, n_boot=2000, seed=0):
+    """Records a, b of one (fault, severity), the same inputs in the same order ->
+    RMSE(b) - RMSE(a) over the affected keypoints, cm, with a 95 % bootstrap interval
+    resampling scans (a scan's inputs together)."""
+    scans = sorted({r.scan for r in a})
+    at = {sc: i for i, sc in enumerate(scans)}
+    sa, sb, n = (np.zeros(len(scans)) for _ in range(3))
+    for ra, rb in zip(a, b):
+        assert (ra.scan, ra.detail) == (rb.scan, rb.detail)
+        i, m = at[ra.scan], ra.affected
+        sa[i] += float(np.sum(ra.errors[m] ** 2))
+        sb[i] += float(np.sum(rb.errors[m] ** 2))
+        n[i] += int(m.sum())
+    if not n.sum():
+        return None
+    d = lambda idx: np.sqrt(sb[idx].sum(-1) / n[idx].sum(-1)) - np.sqrt(sa[idx].sum(-1) / n[idx].sum(-1))
+    idx = np.random.default_rng(seed).integers(0, len(scans), (n_boot, len(scans)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        boot = d(idx)
+    low, high = np.nanpercentile(boot, [2.5, 97.5])
+    return {"diff_cm": float(d(np.arange(len(scans)))), "low_cm": float(low), "high_cm": float(high)}
+
+
+def main(ckpt, label, limit=40, missing=()):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("robustness", overrides=["faults='drop_keypoint,row,strays,cut'",
                                                f"limit={limit}", "progress=false"])
@@ -52,20 +83,43 @@ def main(ckpt, label, limit=40):
     shape.net = OnceNet(shape.net)
     refined = copy.copy(shape)
     refined.decoder = None          # method auto -> refined, the same (cached) network
+    methods, predictors = ["shape", "refined"], [shape, refined]
+    for h in missing:               # the same decoder, another placement heat
+        p = copy.copy(shape)
+        p.decoder = ShapeDecoder(shape.decoder.model,
+                                 dataclasses.replace(shape.decoder.settings, missing_heat=float(h)))
+        methods.append(f"shape_missing_{h:g}")
+        predictors.append(p)
     opt = Options.from_config(cfg, shape.schema)
     dm = datamodule_for_checkpoint(cfg.data, shape.meta)
-    records, _ = run_faults([shape, refined], dm.files["test"], opt, log=lambda s: None)
-    out = {m: summarize(r, 0.6) for m, r in zip(("shape", "refined"), records)}
+    records, _ = run_faults(predictors, dm.files["test"], opt, log=lambda s: None)
+    out = {m: summarize(r, 0.6) for m, r in zip(methods, records)}
+    out["stored_missing_heat"] = shape.decoder.settings.missing_heat
     # every input, clean and faulted: the plausibility as a flag of inputs > 10 cm off
-    out["input_flags"] = {m: input_flags(r) for m, r in zip(("shape", "refined"), records)}
+    out["input_flags"] = {m: input_flags(r) for m, r in zip(methods, records)}
+    if missing:
+        group = lambda rs: {k: [r for r in rs if (r.fault, r.severity) == k]
+                            for k in dict.fromkeys((r.fault, r.severity) for r in rs)}
+        base = group(records[0])
+        out["vs_shape"] = {m: {f"{k[0]} {k[1]}": affected_difference(base[k], g[k]) for k in base}
+                           for m, rs in zip(methods[2:], records[2:]) for g in [group(rs)]}
     path = Path(__file__).parent / f"faults_{label}.json"
     path.write_text(json.dumps(out, indent=1, default=float) + "\n")
-    for m in ("shape", "refined"):
+    for m in methods:
         for r in out[m]:
             ratio = r["rmse_affected_cm"] / r["rmse_affected_clean_cm"] if r["affected"] else float("nan")
             print(f"{m:8s} {r['fault']:14s} {str(r['severity']):10s} all {r['rmse_all_cm']:.2f} "
                   f"affected {r['rmse_affected_cm']:.2f} (clean {r['rmse_affected_clean_cm']:.2f}, x{ratio:.2f})")
 
 
+    for m, rows in out.get("vs_shape", {}).items():
+        for k, v in rows.items():
+            if v is not None:
+                print(f"{m} - shape, {k}: {v['diff_cm']:+.2f} cm [{v['low_cm']:+.2f}, {v['high_cm']:+.2f}]")
+
+
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 40)
+    pos = [a for a in sys.argv[1:] if "=" not in a]
+    kw = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    main(pos[0], pos[1], int(pos[2]) if len(pos) > 2 else 40,
+         tuple(float(h) for h in kw.get("missing", "").split(",") if h))
