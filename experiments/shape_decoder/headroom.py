@@ -148,16 +148,15 @@ def main(argv) -> int:
             f"{sum(np.mean(res[(f, n)] > 10) <= np.mean(res[(f, 'refined')] > 10) / 2 for f in heavy)} of {len(heavy)}"),
     }
     from semkp.transfer.paired import paired_difference, tally
-    vs_shape = {n: tally([paired_difference(res[(f, "shape")], res[(f, n)]) for f in ood])
-                for n in names}
+    pairs = {n: {f: paired_difference(res[(f, "shape")], res[(f, n)]) for f in ood} for n in names}
+    vs_shape = {n: tally(list(pairs[n].values())) for n in names}
     pooled["OOD sets better / worse than shape, paired 95 %"] = lambda n: (
         f"{vs_shape[n]['better']} / {vs_shape[n]['worse']}")
     for label, fn in pooled.items():
         print(f"| **{label}** | " + " | ".join(fn(n) for n in names) + " |")
-    for n in names:   # where a variant differs from the stored decoder beyond the noise
-        for f in ood:
-            pd = paired_difference(res[(f, "shape")], res[(f, n)])
-            if n != "shape" and pd["verdict"] != "unresolved" and n not in ("oracle", "refined"):
+    for n in names[3:]:   # the decoder's variants: where one differs from it beyond the noise
+        for f, pd in pairs[n].items():
+            if pd["verdict"] != "unresolved":
                 print(f"  {n} vs shape on {f}: {pd['diff_cm']:+.2f} cm "
                       f"[{pd['low_cm']:+.2f}, {pd['high_cm']:+.2f}] {pd['verdict']}")
     return 0

@@ -29,7 +29,7 @@ from hydra import compose, initialize_config_dir
 from semkp.cli import CONF_DIR
 from semkp.data import datamodule_for_checkpoint
 from semkp.inference import load_model
-from semkp.robustness.metrics import input_flags, summarize
+from semkp.robustness.metrics import affected_sums, input_flags, summarize
 from semkp.robustness.run import Options, run_faults
 from semkp.shape import ShapeDecoder
 
@@ -54,16 +54,9 @@ class OnceNet(torch.nn.Module):
 def affected_difference(a, b, n_boot=2000, seed=0):
     """Records a, b of one (fault, severity), the same inputs in the same order ->
     RMSE(b) - RMSE(a) over the affected keypoints, cm, with a 95 % bootstrap interval
-    resampling scans (a scan's inputs together)."""
-    scans = sorted({r.scan for r in a})
-    at = {sc: i for i, sc in enumerate(scans)}
-    sa, sb, n = (np.zeros(len(scans)) for _ in range(3))
-    for ra, rb in zip(a, b):
-        assert (ra.scan, ra.detail) == (rb.scan, rb.detail)
-        i, m = at[ra.scan], ra.affected
-        sa[i] += float(np.sum(ra.errors[m] ** 2))
-        sb[i] += float(np.sum(rb.errors[m] ** 2))
-        n[i] += int(m.sum())
+    resampling scans (semkp.robustness.metrics.affected_sums: a scan's inputs together)."""
+    assert [(r.scan, r.detail) for r in a] == [(r.scan, r.detail) for r in b]
+    scans, sb, sa, n = affected_sums(b, a)
     if not n.sum():
         return None
     d = lambda idx: np.sqrt(sb[idx].sum(-1) / n[idx].sum(-1)) - np.sqrt(sa[idx].sum(-1) / n[idx].sum(-1))
@@ -72,6 +65,14 @@ def affected_difference(a, b, n_boot=2000, seed=0):
         boot = d(idx)
     low, high = np.nanpercentile(boot, [2.5, 97.5])
     return {"diff_cm": float(d(np.arange(len(scans)))), "low_cm": float(low), "high_cm": float(high)}
+
+
+def by_fault(records) -> dict:
+    """{(fault, severity): its records, in order}."""
+    out = {}
+    for r in records:
+        out.setdefault((r.fault, r.severity), []).append(r)
+    return out
 
 
 def main(ckpt, label, limit=40, missing=()):
@@ -98,11 +99,11 @@ def main(ckpt, label, limit=40, missing=()):
     # every input, clean and faulted: the plausibility as a flag of inputs > 10 cm off
     out["input_flags"] = {m: input_flags(r) for m, r in zip(methods, records)}
     if missing:
-        group = lambda rs: {k: [r for r in rs if (r.fault, r.severity) == k]
-                            for k in dict.fromkeys((r.fault, r.severity) for r in rs)}
-        base = group(records[0])
-        out["vs_shape"] = {m: {f"{k[0]} {k[1]}": affected_difference(base[k], g[k]) for k in base}
-                           for m, rs in zip(methods[2:], records[2:]) for g in [group(rs)]}
+        base = by_fault(records[0])
+        out["vs_shape"] = {}
+        for m, rs in zip(methods[2:], records[2:]):
+            other = by_fault(rs)
+            out["vs_shape"][m] = {f"{k[0]} {k[1]}": affected_difference(base[k], other[k]) for k in base}
     path = Path(__file__).parent / f"faults_{label}.json"
     path.write_text(json.dumps(out, indent=1, default=float) + "\n")
     for m in methods:

@@ -118,10 +118,11 @@ def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.nda
     return out
 
 
-def scan_flags_line(flags: dict, where: str = "") -> str:
-    """scan_flags' numbers in one sentence of a report (`where`: e.g. " over the ...")."""
+def scan_flags_line(flags: dict, where: str = "", noun: str = "Scans") -> str:
+    """scan_flags' numbers in one sentence of a report (`where`: e.g. " over the ...";
+    `noun`: what was flagged, e.g. "Inputs" for robustness's clean and faulted inputs)."""
     f = lambda v: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}"
-    line = (f"Scans with RMSE > {flags['limit_cm']:g} cm{where}: {flags['n_bad']} of "
+    line = (f"{noun} with RMSE > {flags['limit_cm']:g} cm{where}: {flags['n_bad']} of "
             f"{flags['n_scans']}; AUROC as their flag: lowest peak heat {f(flags['auroc_peak_heat'])}")
     if "auroc_plausibility" in flags:
         line += f", plausibility (decoder energy) {f(flags['auroc_plausibility'])}"

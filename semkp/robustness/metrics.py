@@ -13,6 +13,7 @@ issue's goal; `_f` formats a number or n/a for those lines and the tables.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -88,11 +89,7 @@ def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dic
                      np.array([r.plausibility for r in records], np.float64), limit)
     # where the bad inputs come from: a flag's AUROC means little without it (a union
     # whose bad inputs are all one fault measures the flag on that fault only)
-    bad_by = {}
-    for r, e in zip(records, rmse):
-        if e > limit:
-            key = f"{r.fault} {r.severity}"
-            bad_by[key] = bad_by.get(key, 0) + 1
+    bad_by = Counter(f"{r.fault} {r.severity}" for r, e in zip(records, rmse) if e > limit)
     out["bad_by_fault"] = dict(sorted(bad_by.items()))
     return out
 
@@ -101,28 +98,37 @@ def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dic
 N_BOOT = 2000
 
 
+def affected_sums(rs: Sequence[Record], reference: Sequence[Record]) -> tuple[list[str], np.ndarray,
+                                                                            np.ndarray, np.ndarray]:
+    """Per scan, over the affected keypoints of `rs`: the sum of squared errors of `rs`, of
+    `reference` (one record per record of rs, the same input or its clean scan) and the
+    count -> (scans sorted, sq (S,), ref_sq (S,), n (S,)). What a bootstrap over scans
+    resamples: every input of a scan together (its faulted inputs share its animal)."""
+    scans = sorted({r.scan for r in rs})
+    at = {s: i for i, s in enumerate(scans)}
+    sq, ref_sq, n = (np.zeros(len(scans)) for _ in range(3))
+    for r, c in zip(rs, reference):  # one row of sums per scan (records, not points)
+        i, a = at[r.scan], r.affected
+        sq[i] += float(np.sum(r.errors[a] ** 2))
+        ref_sq[i] += float(np.sum(c.errors[a] ** 2))
+        n[i] += int(a.sum())
+    return scans, sq, ref_sq, n
+
+
 def ratio_interval(rs: Sequence[Record], clean: Mapping[str, Record], n_boot: int = N_BOOT,
                    seed: int = 0, level: float = 0.95) -> dict:
     """The affected keypoints' RMSE over the same keypoints' clean RMSE, and its `level`
-    percentile-bootstrap interval resampling scans (every input of a scan together: a
-    scan's faulted inputs share its animal and its clean errors). The ratio is the
+    percentile-bootstrap interval resampling scans (affected_sums). The ratio is the
     occlusion goal's number; on a few dozen scans its interval spans about +-0.1-0.2,
     which says how far a ratio near the goal is from it. rs: the records of one
     (fault, severity) whose scan is in `clean` -> {ratio_affected, ratio_affected_low,
     ratio_affected_high}; NaN where there is nothing to resample."""
-    scans = sorted({r.scan for r in rs})
-    at = {s: i for i, s in enumerate(scans)}
-    sq, n, csq, cn = (np.zeros(len(scans)) for _ in range(4))
-    for r in rs:                     # one row of sums per scan (records, not points)
-        i, a = at[r.scan], r.affected
-        sq[i] += float(np.sum(r.errors[a] ** 2))
-        n[i] += int(a.sum())
-        csq[i] += float(np.sum(clean[r.scan].errors[a] ** 2))
-        cn[i] += int(a.sum())
+    scans, sq, csq, n = affected_sums(rs, [clean[r.scan] for r in rs])
     nan = {"ratio_affected": math.nan, "ratio_affected_low": math.nan, "ratio_affected_high": math.nan}
     if not n.sum() or not csq.sum():
         return nan
-    ratio = lambda idx: np.sqrt(sq[idx].sum(-1) / n[idx].sum(-1)) / np.sqrt(csq[idx].sum(-1) / cn[idx].sum(-1))
+    # both RMSEs are over the same keypoints, so their counts cancel in the ratio
+    ratio = lambda idx: np.sqrt(sq[idx].sum(-1) / csq[idx].sum(-1))
     idx = np.random.default_rng(seed).integers(0, len(scans), (int(n_boot), len(scans)))
     with np.errstate(invalid="ignore", divide="ignore"):   # a resample of unaffected scans only
         boot = ratio(idx)

@@ -76,8 +76,7 @@ def render(results: Sequence[dict], opt: Options, source: str, n_scans: int) -> 
         if res.get("input_flags"):
             from semkp.inference.evaluate import scan_flags_line
             flags = res["input_flags"]
-            line = (scan_flags_line(flags, " among the clean and faulted inputs")
-                    .replace("Scans with", "Inputs with"))
+            line = scan_flags_line(flags, " among the clean and faulted inputs", noun="Inputs")
             if flags.get("bad_by_fault"):
                 line += " The bad inputs by fault: " + ", ".join(
                     f"{k} {n}" for k, n in flags["bad_by_fault"].items()) + "."
