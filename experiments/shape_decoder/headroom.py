@@ -53,6 +53,7 @@ def candidates(ckpt: str, preset: str, n: int, overrides: dict, mirror: bool = F
     """{model, settings, scans: {collection: [(Candidates, truth (m, 3) m)]}}."""
     from semkp.data import ScanDataset, find_scans
     from semkp.inference import input_rows, load_model
+    from semkp.models.mirror import network_heat
     from semkp.shape.decode import find_candidates
     from semkp.transfer.collections import pick
     from semkp.transfer.run import ensure_collections
@@ -69,13 +70,8 @@ def candidates(ckpt: str, preset: str, n: int, overrides: dict, mirror: bool = F
             item = ds[i]
             sel = input_rows(item["points"].shape[0], item["name"], p.n_points, p.min_points, 0, files[i])
             pts = torch.from_numpy(item["points"][sel]).to(p.device)
-            with torch.inference_mode():
-                heat = p.net(pts[None], None)[0].float().cpu()
-                if mirror:  # channel j of the mirrored animal is keypoint perm[j] of this one
-                    m = pts.clone()
-                    m[:, 0] = 2.0 * pts[:, 0].mean() - pts[:, 0]
-                    perm = torch.as_tensor(p.schema.flip_permutation)
-                    heat = 0.5 * (heat + p.net(m[None], None)[0].float().cpu()[:, perm])
+            with torch.inference_mode():   # as inference computes it (semkp.models.mirror)
+                heat = network_heat(p.net, pts[None], None, p.schema.flip_permutation, mirror)[0].float().cpu()
             rows.append((find_candidates(heat, pts.float().cpu(), out["settings"]),
                          np.asarray(item["keypoints"], np.float64)))
         out["scans"][name] = rows

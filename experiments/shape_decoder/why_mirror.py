@@ -13,6 +13,7 @@ import sys, numpy as np, torch
 from semkp.data import ScanDataset, find_scans
 from semkp.inference import input_rows, load_model
 from semkp.inference.keypoints import extract_keypoints
+from semkp.models.mirror import mirror_points
 from semkp.transfer.collections import pick
 from semkp.transfer.run import ensure_collections
 torch.set_num_threads(1)
@@ -25,8 +26,8 @@ perm = torch.as_tensor(p.schema.flip_permutation)
 def heat(x):
     with torch.inference_mode():
         return p.net(x[None], None)[0]
-def mirror(x):
-    m = x.clone(); m[:, 0] = 2 * x[:, 0].mean() - x[:, 0]; return m
+def mirror(x):  # one cloud (n, 3), as inference mirrors it
+    return mirror_points(x[None])[0]
 res = {k: [] for k in ("single", "mirror_only", "avg_mirror", "sub8192", "avg_two_sub", "avg_single_rerun", "signed_dx")}
 for i in range(len(ds)):
     it = ds[i]
