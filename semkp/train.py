@@ -211,8 +211,10 @@ def _store_shape_decoder(model, output_dir: Path) -> None:
     for path in sorted((output_dir / "checkpoints").glob("*.ckpt")):
         update_checkpoint_meta(path, keys)
     fit = meta.get("shape_decoder_fit") or {}
-    log.info("shape decoder: weight %s, missing heat %s, floor %s (validation RMSE: %s)",
-             fit.get("weight"), fit.get("missing_heat"), fit.get("floor"), fit.get("val_rmse_cm"))
+    log.info("shape decoder: weight %s, missing heat %s, shape_refine %s m^2, floor %s "
+             "(validation RMSE: %s; by shape_refine: %s)", fit.get("weight"), fit.get("missing_heat"),
+             fit.get("shape_refine"), fit.get("floor"), fit.get("val_rmse_cm"),
+             fit.get("val_rmse_cm_by_shape_refine"))
 
 
 # ----------------------------------------------------------------------------- resume

@@ -24,6 +24,11 @@
    animal (a weaker mode chosen, a keypoint placed), where d2 alone sees only the
    first (measured as a flag of bad scans in docs/shape.md). `configuration_energy`
    scores a configuration that was not searched (argmax, refined) the same way.
+4. Joint refinement (`shape_refine` = tau > 0): the searched keypoints are taken as
+   observations with an error of variance tau (m^2 per coordinate) and moved together
+   to the most probable configuration under the shape model (ShapeModel.map_refine):
+   the search chooses which hot place each keypoint is, this says where in it. tau is
+   chosen on the validation split (semkp.shape.fit); 0 leaves the search's keypoints.
 """
 from __future__ import annotations
 
@@ -63,6 +68,8 @@ class DecoderSettings:
     min_relative_heat: float = 0.1 # a mode below this share of the peak is not a candidate
     top_points: int = 512          # hottest points per keypoint searched for modes
     radius: float = 0.03           # metres: the sub-point refinement (as `refined`)
+    shape_refine: float = 0.0      # m^2: the searched keypoints' error variance in the
+                                   # joint MAP refinement (0: none; ShapeModel.map_refine)
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -73,6 +80,8 @@ class DecoderSettings:
             raise SemkpError("shape decoder: n_candidates and top_points must be >= 1")
         if not self.radius > 0 or not self.nms_radius > 0:
             raise SemkpError("shape decoder: radius and nms_radius must be positive metres")
+        if not self.shape_refine >= 0:
+            raise SemkpError(f"shape decoder: shape_refine = {self.shape_refine}, expected >= 0 (m^2)")
         return self
 
     def to_meta(self) -> dict:
@@ -239,6 +248,10 @@ def search(cands: Candidates, model: ShapeModel, s: DecoderSettings) -> Decoded:
             best_e, best = float(e[i]), (codes[i], X[i], float(d2[i]))
             open_ &= flat < best_e
     code, X, d2 = best
+    # the chosen points' places, moved together towards the herd's shape by as much as
+    # their error allows (d2 and the energy stay the searched configuration's: the
+    # plausibility scores what the heat and the shape model agreed on)
+    X = model.map_refine(X, float(s.shape_refine))
     placed = code == np.asarray(sizes) - 1
     index = np.array([-1 if placed[j] else int(cands.index[j][code[j]]) for j in range(m)])
     return Decoded(keypoints=X, index=index, placed=placed, d2=d2, energy=best_e, evaluated=evaluated)

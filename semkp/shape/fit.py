@@ -7,7 +7,7 @@
   own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
   smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
   term only as strong as the validation scans ask for; at it, the cheapest placement
-  within TOLERANCE).
+  within TOLERANCE), then the joint refinement's `shape_refine` the same way.
   Never a test set.
 - `fit_decoder(...)`: both, for a network and a data module (training's last step, and
   `python -m semkp.shape` for an existing checkpoint).
@@ -39,6 +39,12 @@ from semkp.shape.model import ShapeModel
 WEIGHTS = (0.1,)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
+#: Error variances (m^2 per coordinate) of the searched keypoints tried for the joint
+#: refinement (DecoderSettings.shape_refine), after weight and placement are chosen: the
+#: smallest within TOLERANCE of the best. 1e-3 is (3.2 cm)^2, about the network's own
+#: error per coordinate (pre-registered,
+#: experiments/shape_decoder/preregistered_2026-12-22.md, eighth).
+SHAPE_REFINES = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 #: The weakest weight (and at it the cheapest placement) within this share of the best
 #: validation RMSE is chosen.
 TOLERANCE = 0.01
@@ -81,7 +87,7 @@ def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
 def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterable[tuple],
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
-                    tolerance: float = TOLERANCE):
+                    tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINES):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -91,7 +97,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     network's usual error costs no more than the herd's spread says), clipped to
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
-    cheapest placement that stays within it. Returns (ShapeModel, DecoderSettings, report)."""
+    cheapest placement that stays within it; at those, the smallest `shape_refine`
+    within `tolerance` of its best. Returns (ShapeModel, DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth = [], []
     for heat, points, keypoints in scans:
@@ -109,7 +116,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     table = {}
     for w in weights:
         for mh in (missing_heats if w > 0 else missing_heats[:1]):
-            s = replace(base, weight=float(w), missing_heat=float(mh))
+            s = replace(base, weight=float(w), missing_heat=float(mh), shape_refine=0.0)
             pred = np.stack([search(c, model, s).keypoints for c in cands])
             table[(float(w), float(mh))] = rmse_cm(pred, truth)
     best = min(table.values())
@@ -121,9 +128,17 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     w_min = min(w for w, _ in ok)
     chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
+    # the joint refinement moves the searched keypoints only: search once, refine per tau
+    searched = np.stack([search(c, model, replace(settings, shape_refine=0.0)).keypoints for c in cands])
+    by_tau = {float(t): rmse_cm(model.map_refine(searched, float(t)), truth) for t in shape_refines}
+    best_tau = min(by_tau.values())
+    tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
+    settings = replace(settings, shape_refine=tau)
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
+              "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
+              "shape_refine": tau,
               "n_fit": model.n_fit}
     return model, settings, report
 

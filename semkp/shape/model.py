@@ -32,6 +32,10 @@ GPA_ITERATIONS = 20
 #: Default isotropic floor of the residual's sd, in the mean's unit (~1.7 m for cattle,
 #: so 0.01 is ~1.7 cm): annotation noise that a narrow training herd does not show.
 DEFAULT_FLOOR = 0.01
+#: Re-alignments of `ShapeModel.map_refine` (pre-registered as 3). Each keypoint moves
+#: ~2 cm (median, bundled model's validation scans, tau 1e-3), and the 3rd solve is
+#: within 0.7 mm of the 10th (validation RMSE 4.121 against 4.122 cm).
+MAP_ITERATIONS = 3
 #: Fewest training configurations for a fit (with their mirror images, twice as many
 #: shapes; the floor keeps the covariance invertible however few there are).
 MIN_CONFIGURATIONS = 3
@@ -175,6 +179,38 @@ class ShapeModel:
         rp = r[..., p["present"], :].reshape(*r.shape[:-2], -1)
         y = p["missing_mean"] + rp @ p["regress"].T                     # (..., 3) aligned
         return unalign(y[..., None, :], tr)[..., 0, :]
+
+    def map_refine(self, O: np.ndarray, tau: float, iterations: int = MAP_ITERATIONS) -> np.ndarray:
+        """The most probable configuration near observed keypoints O (..., m, 3) metres.
+
+        X minimises |X - O|^2 + tau * d2(X): O's keypoints carry an error of variance tau
+        (m^2 per coordinate) and the shape model is the prior, so each keypoint moves
+        towards where the others and the herd's shape put it, by as much as its own
+        error against the herd's spread allows (directions the herd varies in little
+        move most). With the alignment (yaw, scale, centroid) held at the current X, the
+        residual is linear in X and the minimum is one (3m, 3m) solve; `iterations`
+        re-align and solve again. tau = 0 returns O. -> (..., m, 3) metres."""
+        O = np.asarray(O, dtype=np.float64)
+        if not tau > 0:
+            return O.copy()
+        m = self.m
+        p = self.patterns[0]
+        centre = np.eye(m) - 1.0 / m                       # X - centroid = centre @ X
+        o = O.reshape(*O.shape[:-2], 3 * m)
+        X = O
+        for _ in range(int(iterations)):
+            _, _, (scale, cos, sin, _, mc) = similarity_align(X, self.mean)
+            R = np.zeros(O.shape[:-2] + (3, 3))
+            R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = cos, -sin, sin, cos
+            R[..., 2, 2] = 1.0
+            # residual r = scale * B x - vec(mean - mc), B = centre (x) R (row-major vec)
+            B = np.einsum("ij,...kl->...ikjl", centre, R).reshape(*O.shape[:-2], 3 * m, 3 * m)
+            sB = scale[..., None, None] * B
+            BtP = np.swapaxes(sB, -1, -2) @ p["precision"]
+            A = np.eye(3 * m) + tau * BtP @ sB
+            b = o + tau * (BtP @ (self.mean - mc).reshape(3 * m))
+            X = np.linalg.solve(A, b[..., None])[..., 0].reshape(O.shape)
+        return X
 
     # -- storage ---------------------------------------------------------------------
     def to_meta(self) -> dict:

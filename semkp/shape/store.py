@@ -54,8 +54,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     else:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
-            f"{settings.weight:g}, missing heat {settings.missing_heat:g}; validation RMSE "
-            f"{report['val_rmse_cm']}; floor {model.floor:.4f}; written to {predictor.path}")
+            f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
+            f"{settings.shape_refine:g} m^2; validation RMSE "
+            f"{report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; written to {predictor.path}")
 
 
 def rewrite_bundle(path: Path, updates: dict) -> None:

@@ -104,7 +104,8 @@ def paired_section(res: dict) -> list[str]:
 def _fit_line(fit) -> str:
     if not fit:
         return ""
-    return (f" (weight {fit.get('weight')}, missing heat {_f(fit.get('missing_heat'), 3)}, "
+    refine = f", shape_refine {fit['shape_refine']:g} m^2" if fit.get("shape_refine") else ""
+    return (f" (weight {fit.get('weight')}, missing heat {_f(fit.get('missing_heat'), 3)}{refine}, "
             f"chosen on {fit.get('n_val_scans')} validation scans)")
 
 
