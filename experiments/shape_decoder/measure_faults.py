@@ -9,9 +9,12 @@ ratio's bootstrap interval and the plausibility per fault), and under "input_fla
 plausibility and the peak heat as flags of inputs with RMSE > 10 cm, per method.
 
     python experiments/shape_decoder/measure_faults.py CKPT LABEL [LIMIT] [missing=H1,H2]
+        [refine=T1,T2]
 
 `missing=` adds the checkpoint's decoder at other placement heats (methods
-"shape_missing_H", decoded from the same heats), and under "vs_shape" per (fault,
+"shape_missing_H", decoded from the same heats), `refine=` at other joint-refinement
+variances (DecoderSettings.shape_refine, m^2; methods "shape_refine_T"), and under
+"vs_shape" per (fault,
 severity) the affected keypoints' RMSE difference to the stored decoder with a 95 %
 bootstrap interval over scans (paired: the same inputs).
 """
@@ -75,7 +78,7 @@ def by_fault(records) -> dict:
     return out
 
 
-def main(ckpt, label, limit=40, missing=()):
+def main(ckpt, label, limit=40, missing=(), refine=()):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("robustness", overrides=["faults='drop_keypoint,row,strays,cut'",
                                                f"limit={limit}", "progress=false"])
@@ -85,11 +88,12 @@ def main(ckpt, label, limit=40, missing=()):
     refined = copy.copy(shape)
     refined.decoder = None          # method auto -> refined, the same (cached) network
     methods, predictors = ["shape", "refined"], [shape, refined]
-    for h in missing:               # the same decoder, another placement heat
+    variants = [(f"shape_missing_{h:g}", {"missing_heat": float(h)}) for h in missing]
+    variants += [(f"shape_refine_{t:g}", {"shape_refine": float(t)}) for t in refine]
+    for name, change in variants:   # the same decoder, another placement heat or refinement
         p = copy.copy(shape)
-        p.decoder = ShapeDecoder(shape.decoder.model,
-                                 dataclasses.replace(shape.decoder.settings, missing_heat=float(h)))
-        methods.append(f"shape_missing_{h:g}")
+        p.decoder = ShapeDecoder(shape.decoder.model, dataclasses.replace(shape.decoder.settings, **change))
+        methods.append(name)
         predictors.append(p)
     opt = Options.from_config(cfg, shape.schema)
     dm = datamodule_for_checkpoint(cfg.data, shape.meta)
@@ -98,7 +102,8 @@ def main(ckpt, label, limit=40, missing=()):
     out["stored_missing_heat"] = shape.decoder.settings.missing_heat
     # every input, clean and faulted: the plausibility as a flag of inputs > 10 cm off
     out["input_flags"] = {m: input_flags(r) for m, r in zip(methods, records)}
-    if missing:
+    out["stored_shape_refine"] = shape.decoder.settings.shape_refine
+    if variants:
         base = by_fault(records[0])
         out["vs_shape"] = {}
         for m, rs in zip(methods[2:], records[2:]):
@@ -123,4 +128,5 @@ if __name__ == "__main__":
     pos = [a for a in sys.argv[1:] if "=" not in a]
     kw = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
     main(pos[0], pos[1], int(pos[2]) if len(pos) > 2 else 40,
-         tuple(float(h) for h in kw.get("missing", "").split(",") if h))
+         tuple(float(h) for h in kw.get("missing", "").split(",") if h),
+         tuple(float(t) for t in kw.get("refine", "").split(",") if t))
