@@ -102,6 +102,61 @@ def test_meta_round_trip_and_bad_input(model):
         ShapeModel.fit(np.zeros((5, 6)), PERM)
 
 
+def fixed_alignment_energy(X, O, model, tau, transform):
+    """|X - O|^2 + tau * d2 with the alignment held at `transform` (written out by hand,
+    not through map_refine's matrices): the energy one solve of map_refine minimises."""
+    scale, cos, sin, _, mc = transform
+    R = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]])
+    r = (scale * (X - X.mean(0)) @ R.T + mc - model.mean).reshape(-1)
+    return float(np.sum((X - O) ** 2) + tau * r @ model.patterns[0]["precision"] @ r)
+
+
+def test_joint_refinement_solves_its_equations_and_keeps_a_perfect_animal(model):
+    # an animal of exactly the mean shape (anywhere, any heading, any size) has d2 = 0
+    # and nothing to gain: it stays, however strong the prior
+    X = yaw(model.mean, 30.0) * 1.7 + np.array([0.4, -0.2, 0.1])
+    assert model.d2(X) == pytest.approx(0.0, abs=1e-18)
+    np.testing.assert_allclose(model.map_refine(X, 0.01), X, atol=1e-12)
+    O = COW + np.random.default_rng(5).normal(0.0, 0.03, COW.shape)
+    assert np.array_equal(model.map_refine(O, 0.0), O)           # tau 0: the keypoints as given
+    # one solve is the exact minimum of the fixed-alignment energy: zero gradient
+    tau = 1e-3
+    X1 = model.map_refine(O, tau, iterations=1)
+    tr = similarity_align(O, model.mean)[2]
+    h = 1e-6
+    grad = np.zeros(X1.size)
+    for i in range(X1.size):
+        e = np.zeros(X1.size)
+        e[i] = h
+        grad[i] = (fixed_alignment_energy(X1 + e.reshape(X1.shape), O, model, tau, tr)
+                   - fixed_alignment_energy(X1 - e.reshape(X1.shape), O, model, tau, tr)) / (2 * h)
+    np.testing.assert_allclose(grad, 0.0, atol=1e-7)
+    assert fixed_alignment_energy(X1, O, model, tau, tr) < fixed_alignment_energy(O, O, model, tau, tr)
+    # the stronger the prior, the more animal-like the result, the farther it moves
+    d2 = [model.d2(model.map_refine(O, t)) for t in (0.0, 1e-4, 1e-3, 1e-2)]
+    assert d2 == sorted(d2, reverse=True) and d2[-1] < 0.5 * d2[0]
+    # vectorised over configurations: a stack decodes as each alone
+    stack = np.stack([O, yaw(O, 20.0) * 1.1, COW])
+    np.testing.assert_allclose(model.map_refine(stack, tau),
+                               np.stack([model.map_refine(x, tau) for x in stack]), atol=1e-12)
+
+
+def test_joint_refinement_moves_a_keypoint_off_its_place_back():
+    exact = ShapeModel.fit(herd(200, sd=0.005), PERM)
+    X = yaw(COW, 15.0) + np.array([0.2, 0.1, 0.0])
+    O = X.copy()
+    O[1, 1] -= 0.08      # the right front leg top 8 cm forwards, the others where they are
+    Y = exact.map_refine(O, 1e-3)
+    before, after = np.linalg.norm(O - X, axis=1), np.linalg.norm(Y - X, axis=1)
+    assert after[1] < 0.5 * before[1]                 # pulled most of the way back
+    # a Gaussian prior shares the error out: the others move a little towards it (the
+    # model cannot tell which keypoint is wrong), but the configuration's error falls
+    assert after[[0, 2, 3, 4, 5]].max() < 0.03
+    assert np.sqrt(np.mean(after ** 2)) < 0.6 * np.sqrt(np.mean(before ** 2))
+    with pytest.raises(SemkpError, match=r"shape_refine = -0.1, expected >= 0 \(m\^2\)"):
+        DecoderSettings(shape_refine=-0.1).check()
+
+
 # ----------------------------------------------------------------------------- decoding
 def cloud_with_heat(decoy_heat=0.95, seed=0, n=4000):
     """A random cloud holding the 6 keypoints, Gaussian heat around each, and a hotter
@@ -227,8 +282,14 @@ def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     # the floor is the network's own error (here the refined decoy: ~30 cm on 1 of 6
     # keypoints) over the herd's size, clipped
     assert model.floor == report["floor"] and 0.01 <= model.floor <= 0.08
-    fixed, _, _ = choose_settings(herd(), PERM, scans, floor=0.03, weights=(1.0,), missing_heats=(0.01,))
-    assert fixed.floor == 0.03
+    # then the joint refinement's variance, the smallest within 1 % of its best
+    by_tau = {float(k): r for k, r in report["val_rmse_cm_by_shape_refine"].items()}
+    assert set(by_tau) == {0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3}
+    assert settings.shape_refine == min(t for t, r in by_tau.items() if r <= min(by_tau.values()) * 1.01)
+    assert report["shape_refine"] == settings.shape_refine
+    fixed, off, _ = choose_settings(herd(), PERM, scans, floor=0.03, weights=(1.0,), missing_heats=(0.01,),
+                                    shape_refines=(0.0,))
+    assert fixed.floor == 0.03 and off.shape_refine == 0.0
 
 
 def test_decoder_meta_round_trip_and_method_resolution(model):

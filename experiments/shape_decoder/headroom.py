@@ -1,7 +1,8 @@
 """How much of what the heat offers the shape decoder takes, on the transfer collections.
 
     python experiments/shape_decoder/headroom.py CKPT [weights=0,0.1,0.3,1] [hinge=6,10,13]
-        [missing=0.05] [cache=FILE.pkl] [preset=v4] [scans=24] [mirror=1] [n_candidates=6 ...]
+        [missing=0.05] [refine=0.001] [cache=FILE.pkl] [preset=v4] [scans=24] [mirror=1]
+        [n_candidates=6 ...]
 
 The network runs once per scan (as semkp.transfer scores it: the same input rows); each
 scan's heat modes (semkp.shape.decode.find_candidates, the checkpoint's own settings)
@@ -12,7 +13,9 @@ are then decoded several ways, and per collection it prints the RMSE (cm) of:
   these candidates could do: the room left to the search and the energy);
 - w=W: the decoder at another weight (the checkpoint's placement heat, or `missing=`);
 - hinge d0 / w: the shape term charged only past d0, weight * max(0, d2 - d0) / 2
-  (plausible animals decoded by heat alone, only implausible ones pulled).
+  (plausible animals decoded by heat alone, only implausible ones pulled);
+- refine=T: the checkpoint's decoder with the joint refinement at variance T (m^2,
+  DecoderSettings.shape_refine).
 The last lines pool the 20 out-of-distribution collections: mean RMSE, sets better
 than refined, largest ratio to the in-distribution collection, share > 10 cm off, and
 each variant against the stored decoder paired over the same scans (semkp.transfer.paired:
@@ -119,6 +122,8 @@ def main(argv) -> int:
     mh = float(args.get("missing", S.missing_heat))
     for w in [float(x) for x in args.get("weights", "0.1,0.3,1").split(",") if x]:
         variants[f"w={w:g}"] = (model, replace(S, weight=w, missing_heat=mh))
+    for t in [float(x) for x in args.get("refine", "").split(",") if x]:
+        variants[f"refine={t:g}"] = (model, replace(S, shape_refine=t))
     for d0 in [float(x) for x in args.get("hinge", "").split(",") if x]:
         for w in (0.1, 0.3, 1.0):
             variants[f"hinge {d0:g}/{w:g}"] = (Hinge(model, d0), replace(S, weight=w))
