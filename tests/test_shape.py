@@ -351,6 +351,24 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     info = json.loads(next(tmp_path.glob("*.json")).read_text())
     assert info["method"] == "shape" and info["plausibility"] >= 0
     assert all(isinstance(k["placed"], bool) for k in info["keypoints"])
+    assert fit["shape_refine"] == 0.0 and info["shape_refine_m2"] == 0.0  # off unless asked for
+    # shape_refine= over the stored value: the same heat, the keypoints moved together
+    refined_out = tmp_path / "refine"
+    predict_path(tiny_ckpt["ckpt"], tiny_ckpt["root"] / "test", refined_out, progress=False,
+                 log=lambda s: None, png=False, shape_refine=0.001)
+    name = next(tmp_path.glob("*.json")).name
+    other = json.loads((refined_out / name).read_text())
+    assert other["shape_refine_m2"] == 0.001 and other["plausibility"] == info["plausibility"]
+    moved = [np.linalg.norm(np.subtract(a["position"], b["position"]))
+             for a, b in zip(info["keypoints"], other["keypoints"])]
+    assert max(moved) > 1e-4
+    with pytest.raises(SemkpError, match=r"shape_refine = -1.0, expected >= 0"):
+        predict_path(tiny_ckpt["ckpt"], tiny_ckpt["root"] / "test", tmp_path / "bad", progress=False,
+                     log=lambda s: None, png=False, shape_refine=-1)
+    assert not (tmp_path / "bad").exists()  # refused before any scan
+    p.decoder = None
+    with pytest.raises(SemkpError, match="has no shape decoder"):
+        p.set_shape_refine(0.001)
 
 
 def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckpt):
@@ -359,11 +377,17 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     shutil.copy(tiny_ckpt["ckpt"], ck)
     base = [sys.executable, "-m", "semkp.shape", "synthetic@data.source.generator=tiny",
             f"data.source.cache_dir={tiny_ckpt['cache']}", "data.num_workers=0"]
-    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02"], capture_output=True, text=True)
+    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "shape decoder: fitted on" in r.stdout
     from semkp.inference import read_checkpoint
-    assert read_checkpoint(ck)["hyper_parameters"]["meta"]["shape_decoder_fit"]["floor"] == 0.02
+    from semkp.shape.fit import SHAPE_REFINE_GRID
+    meta = read_checkpoint(ck)["hyper_parameters"]["meta"]
+    assert meta["shape_decoder_fit"]["floor"] == 0.02
+    # refine=true: the joint refinement's variance chosen on validation too, and stored
+    by_tau = meta["shape_decoder_fit"]["val_rmse_cm_by_shape_refine"]
+    assert len(by_tau) == len(SHAPE_REFINE_GRID)
+    assert meta["shape_decoder"]["settings"]["shape_refine"] == meta["shape_decoder_fit"]["shape_refine"]
     r = subprocess.run(base + ["ckpt=pretrained"], capture_output=True, text=True)
     assert r.returncode == 1 and "bundle=true" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run(base + [f"ckpt={tmp_path / 'none.ckpt'}"], capture_output=True, text=True)

@@ -148,7 +148,10 @@ class ScanPrediction:
 
 
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
-                    threshold: float, ckpt: Path | None, threshold_source: str = "given") -> dict:
+                    threshold: float, ckpt: Path | None, threshold_source: str = "given",
+                    shape_refine: float | None = None) -> dict:
+    """One scan's JSON. `shape_refine` (m^2): the shape decoder's joint refinement, written
+    when the keypoints are the decoder's."""
     kps = []
     for j, name in enumerate(schema.names):
         c = float(p.confidence[j])
@@ -164,6 +167,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "n_points_input": int(p.n_input), "n_points_used": int(p.n_used or p.points.shape[0]),
             "n_points_written": int(p.points.shape[0]),
             "method": p.method, "radius_m": float(radius) if p.method in ("refined", "shape") else None,
+            "shape_refine_m2": float(shape_refine) if p.method == "shape" and shape_refine is not None else None,
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
             "low_confidence_threshold": float(threshold),
@@ -265,7 +269,7 @@ def default_out_dir(inp: Path) -> Path:
 
 #: conf/predict.yaml's keys that are options of predict_path (the others name the inputs).
 OPTIONS = ("device", "method", "radius", "low_confidence", "seed", "min_points", "png",
-           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror")
+           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror", "shape_refine")
 
 
 def predict_options(**given) -> dict:
@@ -283,7 +287,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                  log=print, **options) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
     `options`: any of OPTIONS (device, method, radius, low_confidence, seed, min_points,
-    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror); the others take
+    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror, shape_refine); the others take
     conf/predict.yaml's values. low_confidence None: the checkpoint's calibrated
     threshold, else 0.6. Raises SemkpError when nothing can run (checkpoint, input path,
     options)."""
@@ -304,6 +308,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
         raise SemkpError(f"tta_fraction={tta_fraction}: expected a share in (0, 1]")
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points, mirror=bool(o["mirror"]))
+    predictor.set_shape_refine(o["shape_refine"])
     log(model_line(predictor))
     predictor.method_of(method)  # method=shape without a shape model: one line, before any scan
     threshold, source = low_confidence_of(predictor.meta, low_confidence)
@@ -317,7 +322,8 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                              full_cloud=full_cloud, tta=int(tta), tta_fraction=float(tta_fraction),
                              tta_mirror=tta_mirror)
             info = prediction_json(p, predictor.schema, method, radius, threshold,
-                                   predictor.path, source)
+                                   predictor.path, source,
+                                   predictor.decoder.settings.shape_refine if predictor.decoder else None)
             write_prediction(out_dir, p, predictor.schema, info, png)
         except SemkpError as e:
             summary.failed.append((str(e.path or f), str(e)))

@@ -159,6 +159,24 @@ class Predictor:
         from semkp.models.mirror import network_heat
         return network_heat(self.net, points, None, self.schema.flip_permutation, self.mirror)
 
+    def set_shape_refine(self, value) -> None:
+        """A command's `shape_refine=` (m^2, the shape decoder's joint refinement,
+        semkp.shape.DecoderSettings) over the checkpoint's stored value; None keeps it.
+        SemkpError (naming the checkpoint) without a shape decoder or for a negative value."""
+        if value in (None, "", "null"):
+            return
+        from dataclasses import replace
+        from semkp.shape import ShapeDecoder
+        if self.decoder is None:
+            raise SemkpError(f"shape_refine={value}: the checkpoint has no shape decoder "
+                             "(python -m semkp.shape fits one)", self.path)
+        try:
+            tau = float(value)
+        except (TypeError, ValueError):
+            raise SemkpError(f"shape_refine={value}: expected a variance in m^2 (>= 0)") from None
+        self.decoder = ShapeDecoder(self.decoder.model,
+                                    replace(self.decoder.settings, shape_refine=tau).check())
+
     def method_of(self, method: str) -> str:
         """A `method=` value -> the extraction used (`auto`: shape if this checkpoint
         carries a shape model, else refined; semkp.inference.keypoints.resolve_method)."""

@@ -7,7 +7,8 @@
   own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
   smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
   term only as strong as the validation scans ask for; at it, the cheapest placement
-  within TOLERANCE), then the joint refinement's `shape_refine` the same way.
+  within TOLERANCE), then, when asked for, the joint refinement's `shape_refine` the same
+  way.
   Never a test set.
 - `fit_decoder(...)`: both, for a network and a data module (training's last step, and
   `python -m semkp.shape` for an existing checkpoint).
@@ -40,11 +41,15 @@ WEIGHTS = (0.1,)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: Error variances (m^2 per coordinate) of the searched keypoints tried for the joint
-#: refinement (DecoderSettings.shape_refine), after weight and placement are chosen: the
-#: smallest within TOLERANCE of the best. 1e-3 is (3.2 cm)^2, about the network's own
-#: error per coordinate (pre-registered,
-#: experiments/shape_decoder/preregistered_2026-12-22.md, eighth).
-SHAPE_REFINES = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+#: refinement (DecoderSettings.shape_refine) when it is asked for (`shape_refine=true` in
+#: training's model config, `refine=true` for python -m semkp.shape), after weight and
+#: placement are chosen: the smallest within TOLERANCE of the best. 1e-3 is (3.2 cm)^2,
+#: about the network's own error per coordinate.
+SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+#: What is tried by default: none. The pre-registered test (experiments/shape_decoder/
+#: preregistered_2026-12-22.md, eighth) lowered every test RMSE of both recipes, but the
+#: bundled model's largest transfer ratio rose to 1.336 (> 1.3), so it is not the default.
+SHAPE_REFINES = (0.0,)
 #: The weakest weight (and at it the cheapest placement) within this share of the best
 #: validation RMSE is chosen.
 TOLERANCE = 0.01
@@ -170,12 +175,14 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 
 def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
-                mirror: bool = True):
+                mirror: bool = True, refine: bool = False):
     """The shape model of the training split's annotations and the decoder settings
     chosen on the validation loader's scans (heats mirror-averaged unless `mirror` is
-    off) -> (ShapeDecoder, report dict; report["mirror"] says which)."""
+    off; the joint refinement's variance too with `refine`) -> (ShapeDecoder, report
+    dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations_of(train_files), flip_permutation,
-                                              heats, base, floor)
+                                              heats, base, floor,
+                                              shape_refines=SHAPE_REFINE_GRID if refine else SHAPE_REFINES)
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -24,7 +24,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.decode import ShapeDecoder
-    from semkp.shape.fit import choose_settings, configurations_of, heats_of, read_annotation_folder
+    from semkp.shape.fit import (SHAPE_REFINE_GRID, SHAPE_REFINES, choose_settings, configurations_of,
+                                 heats_of, read_annotation_folder)
 
     mirror = bool(cfg.get("mirror", True))
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
@@ -45,7 +46,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     floor = cfg.get("floor")
     model, settings, report = choose_settings(
         configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device, perm, mirror),
-        floor=None if floor in (None, "", "null") else float(floor))
+        floor=None if floor in (None, "", "null") else float(floor),
+        shape_refines=SHAPE_REFINE_GRID if cfg.get("refine") else SHAPE_REFINES)
     report.update(fitted_on=source, mirror=mirror)
     decoder = ShapeDecoder(model, settings)
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
