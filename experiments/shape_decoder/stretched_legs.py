@@ -1,7 +1,7 @@
 """Can the decoder undo the real scan's failure? A synthetic check on a model's own heat.
 
     python experiments/shape_decoder/stretched_legs.py CACHE.pkl [shift=0.12] [hotter=1.1]
-        [weights=0.1,0.3,1] [collections=in_distribution,randomized]
+        [weights=0.1,0.3,1] [collections=in_distribution,randomized] [refine=0]
 
 On the bundled model a real annotated scan had its front leg tops 10-13 cm too far forward
 and its rear ones 7-15 cm too far back (a leg base 1.09 m long where the animal's is
@@ -11,7 +11,9 @@ first mode (front legs towards -y, ahead; rear legs towards +y, behind), `hotter
 the first mode's heat, so refined takes all four look-alikes (the leg base `2 * shift`
 longer). Then it decodes with each weight (the checkpoint's placement heat) and prints the
 RMSE and the share of scans where every leg top is back within 5 cm of its first mode.
-CACHE.pkl: the candidates that headroom.py's `cache=` wrote for a checkpoint.
+CACHE.pkl: the candidates that headroom.py's `cache=` wrote for a checkpoint. `refine=T`:
+every decoding (clean and stretched) with the joint refinement at variance T (m^2,
+DecoderSettings.shape_refine).
 """
 from __future__ import annotations
 
@@ -39,11 +41,13 @@ def main(argv) -> int:
     args = dict(a.split("=", 1) for a in argv[1:])
     d = pickle.loads(open(argv[0], "rb").read())
     model, S = d["model"], d["settings"]
+    S = replace(S, shape_refine=float(args.get("refine", getattr(S, "shape_refine", 0.0))))
     shift, hotter = float(args.get("shift", 0.12)), float(args.get("hotter", 1.1))
     weights = [float(w) for w in args.get("weights", "0.1,0.3,1").split(",")]
     names = args.get("collections", "in_distribution,randomized").split(",")
     print(f"look-alikes {shift * 100:.0f} cm along the race, {hotter:g} x the heat; "
-          f"checkpoint weight {S.weight:g}, placement heat {S.missing_heat:g}")
+          f"checkpoint weight {S.weight:g}, placement heat {S.missing_heat:g}, joint refinement "
+          f"{S.shape_refine:g} m^2")
     print("| collection | clean refined | clean decoder | stretched refined | "
           + " | ".join(f"stretched w={w:g} (legs back)" for w in weights) + " |")
     print("|---|---|---|---|" + "---|" * len(weights))
