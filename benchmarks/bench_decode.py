@@ -8,7 +8,9 @@ channel given a second, hotter mode 30 cm away (the search then has to look at m
 configurations). The network's time is excluded: only `decode_scan` (candidates: top-k,
 mode suppression, refinement; then the branch-and-bound search) is timed, on one thread.
 Times: median and max over scans of the min wall time of --repeat runs, and the number
-of configurations the search scored.
+of configurations the search scored; the last column times the opt-in joint refinement
+(ShapeModel.map_refine at tau 1e-3 m^2) on its own, which `decode_scan` adds when the
+checkpoint's shape_refine is on.
 
     python benchmarks/bench_decode.py [--ckpt pretrained] [--scans 20] [--repeat 5]
 """
@@ -60,7 +62,7 @@ def main() -> int:
     files = find_scans(root / "test" / io.PREPROCESSED)[: a.scans]
     rows = []
     for case in ("model heat", "every keypoint with a hotter look-alike 30 cm away"):
-        t_all, t_cand, t_search, n_eval, n_pts = [], [], [], [], []
+        t_all, t_cand, t_search, t_refine, n_eval, n_pts = [], [], [], [], [], []
         for f in files:
             pts = torch.from_numpy(io.read_npz(f).points.astype(np.float32))
             with torch.inference_mode():
@@ -75,15 +77,17 @@ def main() -> int:
             c = find_candidates(h, pts, s)
             t_cand.append(min_wall(lambda: find_candidates(h, pts, s), a.repeat))
             t_search.append(min_wall(lambda: search(c, p.decoder.model, s), a.repeat))
-            n_eval.append(search(c, p.decoder.model, s).evaluated)
+            found = search(c, p.decoder.model, s)
+            t_refine.append(min_wall(lambda: p.decoder.model.map_refine(found.keypoints, 1e-3), a.repeat))
+            n_eval.append(found.evaluated)
             n_pts.append(len(pts))
         ms = lambda v: 1e3 * float(v)
         rows.append([case, f"{int(np.median(n_pts))}", ms(np.median(t_all)), ms(np.max(t_all)),
                      ms(np.median(t_cand)), ms(np.median(t_search)), int(np.median(n_eval)),
-                     int(np.max(n_eval))])
+                     int(np.max(n_eval)), ms(np.median(t_refine))])
     print(f"{machine()}; torch threads 1; {len(files)} scans of {root.name}/test; ckpt {a.ckpt}\n")
     print(table(["case", "points", "decode median ms", "decode max ms", "candidates ms",
-                 "search ms", "configurations median", "max"], rows))
+                 "search ms", "configurations median", "max", "joint refinement ms"], rows))
     return 0
 
 
