@@ -19,7 +19,7 @@ from semkp.inference.metrics import KeypointError
 from semkp.scan import CATTLE
 from semkp.shape import DecoderSettings, ShapeDecoder, ShapeModel, decode_scan
 from semkp.shape.decode import HEAT_EPS, Candidates, configuration_energy, search
-from semkp.shape.fit import choose_settings, read_annotation_folder
+from semkp.shape.fit import SHAPE_REFINE_GRID, choose_settings, read_annotation_folder
 from semkp.shape.model import mirror, similarity_align
 
 PERM = CATTLE.flip_permutation
@@ -270,7 +270,7 @@ def test_branch_and_bound_finds_the_exact_minimum(model, seed):
 def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     scans = [cloud_with_heat(seed=s)[:2] + (COW,) for s in range(3)]
     model, settings, report = choose_settings(herd(), PERM, scans, weights=(0.0, 0.3, 1.0, 3.0),
-                                              missing_heats=(1e-3, 0.05))
+                                              missing_heats=(1e-3, 0.05), shape_refines=SHAPE_REFINE_GRID)
     rmse = report["val_rmse_cm"]
     assert rmse["w=0,missing=0.001"] > rmse["w=1,missing=0.001"]  # alone, every scan takes the decoy
     best = min(rmse.values())
