@@ -19,52 +19,24 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import torch
-from hydra import compose, initialize_config_dir
 
-from semkp import io
-from semkp.cli import CONF_DIR
-from semkp.data import datamodule_for_checkpoint
 from semkp.inference import load_model
-from semkp.inference.predictor import input_rows
-from semkp.robustness.faults import apply_fault, fault_rng
-from semkp.robustness.run import Options
 from semkp.shape.decode import find_candidates, search
 from semkp.shape.fit import SHAPE_REFINE_GRID
-
-#: The occlusions scored, as robustness names them, and their severities.
-FAULTS = ("drop_keypoint", "row")
-SEVERITIES = ("2 cameras", "right_lower", "left_lower")
+from validation_occlusions import inputs, setup
 
 
 def main(ckpt: str, out: str | None = None) -> dict:
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose("robustness", overrides=["progress=false", f"faults='{','.join(FAULTS)}'"])
     pred = load_model(ckpt)
-    assert pred.decoder is not None, "the checkpoint has no shape decoder"
-    opt = Options.from_config(cfg, pred.schema)
-    faults = [f for f in opt.faults if f.severity in SEVERITIES]
-    files = datamodule_for_checkpoint(cfg.data, pred.meta).files["val"]
+    opt, faults, files, keys = setup(pred)
     model = pred.decoder.model
     base = replace(pred.decoder.settings, shape_refine=0.0)
-    keys = ["clean"] + [f"{f.name} {f.severity}" for f in faults]
     sq = {(k, t): [] for k in keys for t in SHAPE_REFINE_GRID}   # squared cm, scored keypoints
-    for path in files:                                            # the validation scans
-        scan = io.read_npz(path)
-        truth = scan.keypoints.astype(np.float64)
-        inputs = [("clean", scan, np.ones(scan.m, bool))]
-        for f in faults:
-            for x in apply_fault(scan, f, fault_rng(opt.seed, f, scan.name), opt.fault_settings):
-                if x.affected.any():
-                    inputs.append((f"{f.name} {f.severity}", x.scan, x.affected))
-        for key, x, scored in inputs:
-            rows = input_rows(x.n, scan.name, pred.n_points, pred.min_points, opt.seed)
-            pts = torch.from_numpy(np.ascontiguousarray(x.points[rows], np.float32))[None]
-            heat = pred.heat(pts)[0].float()
-            searched = search(find_candidates(heat, pts[0], base), model, base).keypoints
-            for t in SHAPE_REFINE_GRID:
-                err = np.linalg.norm(model.map_refine(searched, t) - truth, axis=1) * 100.0
-                sq[key, t].extend((err[scored] ** 2).tolist())
+    for key, scored, truth, heat, pts in inputs(pred, opt, faults, files):
+        searched = search(find_candidates(heat, pts, base), model, base).keypoints
+        for t in SHAPE_REFINE_GRID:
+            err = np.linalg.norm(model.map_refine(searched, t) - truth, axis=1) * 100.0
+            sq[key, t].extend((err[scored] ** 2).tolist())
     res = {"checkpoint": str(ckpt), "n_val_scans": len(files), "weight": base.weight,
            "missing_heat": base.missing_heat, "stored_shape_refine": pred.decoder.settings.shape_refine,
            "rows": []}
