@@ -13,17 +13,15 @@ at every tau of semkp.shape.fit.SHAPE_REFINE_GRID: the RMSE of the scored keypoi
 once per tau. Writes OUT.json (default map_refine_validation_LABEL.json beside this
 file, LABEL from CKPT's folder name).
 """
-import json
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from semkp.inference import load_model
 from semkp.shape.decode import find_candidates, search
 from semkp.shape.fit import SHAPE_REFINE_GRID
-from validation_occlusions import inputs, setup
+from validation_occlusions import inputs, setup, write_json
 
 
 def main(ckpt: str, out: str | None = None) -> dict:
@@ -45,9 +43,7 @@ def main(ckpt: str, out: str | None = None) -> dict:
             r = float(np.sqrt(np.mean(sq[key, t])))
             res["rows"].append({"input": key, "shape_refine": t, "rmse_cm": r, "keypoints": len(sq[key, t])})
             print(f"{key:24s} shape_refine {t:<7g} RMSE {r:.3f} cm ({len(sq[key, t])} keypoints)")
-    label = Path(str(ckpt)).parent.name or Path(str(ckpt)).stem
-    path = Path(out) if out else Path(__file__).parent / f"map_refine_validation_{label}.json"
-    path.write_text(json.dumps(res, indent=1) + "\n")
+    write_json(res, ckpt, "map_refine_validation", out)
     return res
 
 

@@ -16,16 +16,14 @@ The network runs once per input (its heat is mirror-averaged as predict's is); e
 missing_heat then only re-runs the search. Writes OUT.json (default
 occlusion_placement_LABEL.json beside this file, LABEL from CKPT's folder name).
 """
-import json
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from semkp.inference import load_model
 from semkp.shape.decode import find_candidates, search
-from validation_occlusions import inputs, setup
+from validation_occlusions import inputs, setup, write_json
 
 #: Placement heats scored: training's four and six more willing ones (1: placing is free).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
@@ -53,9 +51,7 @@ def main(ckpt: str, out: str | None = None) -> dict:
                                 "keypoints": len(sq[key, mh]), "placed": placed[key, mh]})
             print(f"{key:24s} missing_heat {mh:<7g} RMSE {r:.3f} cm "
                   f"(placed {placed[key, mh]} of {len(sq[key, mh])} keypoints)")
-    label = Path(str(ckpt)).parent.name or Path(str(ckpt)).stem
-    path = Path(out) if out else Path(__file__).parent / f"occlusion_placement_{label}.json"
-    path.write_text(json.dumps(res, indent=1) + "\n")
+    write_json(res, ckpt, "occlusion_placement", out)
     return res
 
 

@@ -14,6 +14,8 @@ points (n, 3): torch, the input rows the network saw.
 """
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
@@ -61,3 +63,12 @@ def inputs(pred, opt, faults, files) -> Iterator[tuple]:
             rows = input_rows(x.n, scan.name, pred.n_points, pred.min_points, opt.seed)
             pts = torch.from_numpy(np.ascontiguousarray(x.points[rows], np.float32))[None]
             yield key, scored, truth, pred.heat(pts)[0].float(), pts[0]
+
+
+def write_json(res: dict, ckpt: str, stem: str, out: str | None = None) -> Path:
+    """res to OUT, or by default to STEM_LABEL.json beside this file (LABEL: the
+    checkpoint's folder name, or its file stem for `pretrained`)."""
+    label = Path(str(ckpt)).parent.name or Path(str(ckpt)).stem
+    path = Path(out) if out else Path(__file__).parent / f"{stem}_{label}.json"
+    path.write_text(json.dumps(res, indent=1) + "\n")
+    return path
