@@ -230,9 +230,9 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
-        from semkp.shape.fit import fit_decoder
+        from semkp.shape.fit import configurations_of, fit_decoder
         try:
-            decoder, report = fit_decoder(self.net, files["train"], dm.eval_loader("val"),
+            decoder, report = fit_decoder(self.net, configurations_of(files["train"]), dm.eval_loader("val"),
                                           dm.schema.flip_permutation, self.device,
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine))

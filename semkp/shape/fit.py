@@ -10,8 +10,8 @@
   within TOLERANCE), then, when asked for, the joint refinement's `shape_refine` the same
   way.
   Never a test set.
-- `fit_decoder(...)`: both, for a network and a data module (training's last step, and
-  `python -m semkp.shape` for an existing checkpoint).
+- `fit_decoder(...)`: both, for a network, annotations and a validation loader
+  (training's last step, and `python -m semkp.shape` for an existing checkpoint).
 """
 from __future__ import annotations
 
@@ -173,16 +173,16 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
     return out
 
 
-def fit_decoder(net: torch.nn.Module, train_files: Sequence[Path], val_loader, flip_permutation,
+def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
                 mirror: bool = True, refine: bool = False):
-    """The shape model of the training split's annotations and the decoder settings
-    chosen on the validation loader's scans (heats mirror-averaged unless `mirror` is
-    off; the joint refinement's variance too with `refine`) -> (ShapeDecoder, report
-    dict; report["mirror"] says which)."""
+    """The shape model of `configurations` (N, m, 3) metres (the training split's
+    annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
+    decoder settings chosen on the validation loader's scans (heats mirror-averaged
+    unless `mirror` is off; the joint refinement's variance too with `refine`)
+    -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
-    model, settings, report = choose_settings(configurations_of(train_files), flip_permutation,
-                                              heats, base, floor,
+    model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
                                               shape_refines=SHAPE_REFINE_GRID if refine else SHAPE_REFINES)
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -23,9 +23,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp import pretrained
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
-    from semkp.shape.decode import ShapeDecoder
-    from semkp.shape.fit import (SHAPE_REFINE_GRID, SHAPE_REFINES, choose_settings, configurations_of,
-                                 heats_of, read_annotation_folder)
+    from semkp.shape.fit import configurations_of, fit_decoder, read_annotation_folder
 
     mirror = bool(cfg.get("mirror", True))
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
@@ -44,12 +42,11 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     if not dm.files.get("val"):
         raise SemkpError("the data has no validation split to choose the decoder's weight on")
     floor = cfg.get("floor")
-    model, settings, report = choose_settings(
-        configs, perm, heats_of(predictor.net, dm.eval_loader("val"), predictor.device, perm, mirror),
-        floor=None if floor in (None, "", "null") else float(floor),
-        shape_refines=SHAPE_REFINE_GRID if cfg.get("refine") else SHAPE_REFINES)
-    report.update(fitted_on=source, mirror=mirror)
-    decoder = ShapeDecoder(model, settings)
+    decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
+                                  floor=None if floor in (None, "", "null") else float(floor),
+                                  mirror=mirror, refine=bool(cfg.get("refine")))
+    report["fitted_on"] = source
+    model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
     if bundled:
         rewrite_bundle(predictor.path, updates)
@@ -57,8 +54,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2; validation RMSE "
-            f"{report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; written to {predictor.path}")
+            f"{settings.shape_refine:g} m^2; validation RMSE {report['val_rmse_cm']}, by "
+            f"shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; "
+            f"written to {predictor.path}")
 
 
 def rewrite_bundle(path: Path, updates: dict) -> None:
