@@ -163,3 +163,17 @@ def test_a_paired_difference_by_hand():
         paired_difference(a, a[1:])
     with pytest.raises(SemkpError, match="level=1.5"):
         paired_difference(a, a, level=1.5)
+
+
+def test_a_scan_interval_leaves_out_resamples_without_a_value():
+    from semkp.inference.bootstrap import scan_interval
+    # the mean of one scan in four: 1 where the resample holds it, else 0/0 (left out)
+    value = np.array([1.0, 0.0, 0.0, 0.0])
+    hit = np.array([1.0, 0.0, 0.0, 0.0])
+    mean_over_hits = lambda idx: value[idx].sum(-1) / hit[idx].sum(-1)
+    assert scan_interval(mean_over_hits, 4) == (1.0, 1.0)
+    low, high = scan_interval(lambda idx: np.full(len(idx), np.nan), 4)
+    assert np.isnan(low) and np.isnan(high)
+    # the share of a resample's 40 draws that are scan 0: binomial (40, 1/40) / 40, whose
+    # 2.5th and 97.5th percentiles are 0 and 3 draws (P(<= 2) = 0.92, P(<= 3) = 0.98)
+    assert scan_interval(lambda idx: (idx == 0).mean(-1), 40, n_boot=4000) == (0.0, pytest.approx(3 / 40))

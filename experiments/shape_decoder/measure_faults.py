@@ -32,6 +32,7 @@ from hydra import compose, initialize_config_dir
 from semkp.cli import CONF_DIR
 from semkp.data import datamodule_for_checkpoint
 from semkp.inference import load_model
+from semkp.inference.bootstrap import scan_interval
 from semkp.robustness.metrics import affected_sums, input_flags, summarize
 from semkp.robustness.run import Options, run_faults
 from semkp.shape import ShapeDecoder
@@ -63,10 +64,7 @@ def affected_difference(a, b, n_boot=2000, seed=0):
     if not n.sum():
         return None
     d = lambda idx: np.sqrt(sb[idx].sum(-1) / n[idx].sum(-1)) - np.sqrt(sa[idx].sum(-1) / n[idx].sum(-1))
-    idx = np.random.default_rng(seed).integers(0, len(scans), (n_boot, len(scans)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        boot = d(idx)
-    low, high = np.nanpercentile(boot, [2.5, 97.5])
+    low, high = scan_interval(d, len(scans), n_boot, seed)
     return {"diff_cm": float(d(np.arange(len(scans)))), "low_cm": float(low), "high_cm": float(high)}
 
 

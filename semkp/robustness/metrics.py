@@ -19,6 +19,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Record
+from semkp.inference.bootstrap import N_BOOT, scan_interval
 from semkp.inference.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
 
 # ----------------------------------------------------------------------------- numbers
@@ -94,9 +95,6 @@ def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dic
     return out
 
 
-#: Bootstrap resamples of the scans for the ratio's interval.
-N_BOOT = 2000
-
 
 def affected_sums(rs: Sequence[Record], reference: Sequence[Record]) -> tuple[list[str], np.ndarray,
                                                                             np.ndarray, np.ndarray]:
@@ -129,12 +127,8 @@ def ratio_interval(rs: Sequence[Record], clean: Mapping[str, Record], n_boot: in
         return nan
     # both RMSEs are over the same keypoints, so their counts cancel in the ratio
     ratio = lambda idx: np.sqrt(sq[idx].sum(-1) / csq[idx].sum(-1))
-    idx = np.random.default_rng(seed).integers(0, len(scans), (int(n_boot), len(scans)))
-    with np.errstate(invalid="ignore", divide="ignore"):   # a resample of unaffected scans only
-        boot = ratio(idx)
-    boot = boot[np.isfinite(boot)]
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = np.percentile(boot, [tail, 100.0 - tail]) if boot.size else (math.nan, math.nan)
+    # a resample of unaffected scans only has no ratio: left out of the interval
+    low, high = scan_interval(ratio, len(scans), n_boot, seed, level)
     return {"ratio_affected": float(ratio(np.arange(len(scans)))),
             "ratio_affected_low": float(low), "ratio_affected_high": float(high)}
 

@@ -17,11 +17,8 @@ from typing import Sequence
 import numpy as np
 
 from semkp.errors import SemkpError
+from semkp.inference.bootstrap import LEVEL, N_BOOT, scan_interval
 
-#: Bootstrap resamples of the scans: the interval's ends move by ~0.01 cm between seeds.
-N_BOOT = 2000
-#: Two-sided coverage of the interval.
-LEVEL = 0.95
 
 
 def _rmse(e: np.ndarray) -> np.ndarray:
@@ -41,10 +38,7 @@ def paired_difference(a: np.ndarray, b: np.ndarray, n_boot: int = N_BOOT, seed: 
     if not 0.0 < level < 1.0:
         raise SemkpError(f"paired_difference: level={level}, expected in (0, 1)")
     diff = float(_rmse(b) - _rmse(a))
-    idx = np.random.default_rng(seed).integers(0, a.shape[0], (int(n_boot), a.shape[0]))
-    boot = _rmse(b[idx]) - _rmse(a[idx])            # (n_boot,)
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = (float(v) for v in np.percentile(boot, [tail, 100.0 - tail]))
+    low, high = scan_interval(lambda idx: _rmse(b[idx]) - _rmse(a[idx]), a.shape[0], n_boot, seed, level)
     verdict = "better" if high < 0.0 else "worse" if low > 0.0 else "unresolved"
     return {"diff_cm": diff, "low_cm": low, "high_cm": high, "verdict": verdict}
 
