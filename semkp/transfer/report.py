@@ -40,7 +40,8 @@ def markdown(res: dict) -> str:
         per = res["scores"][label]
         methods = list(next(iter(per.values())).keys())
         out += ["", f"## {label}", "", f"`{ck['checkpoint']}` ({ck['backbone']}); shape model: "
-                + ("yes" if ck["has_shape_model"] else "no") + _fit_line(ck.get("shape_decoder_fit")), ""]
+                + ("yes" if ck["has_shape_model"] else "no") + _fit_line(ck.get("shape_decoder_fit"))
+                + _refine_line(ck), ""]
         head = ["factor"] + [f"{m} {c}" for m in methods for c in ("RMSE cm", "ratio", "> 10 cm")]
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for f in factors:
@@ -99,6 +100,16 @@ def paired_section(res: dict) -> list[str]:
                        f"on {t['lower_point_estimate']}; better on {t['better']}, worse on {t['worse']}, "
                        f"unresolved on {t['unresolved']}; mean difference {t['mean_diff_cm']:+.3f} cm.")
     return out
+
+
+def _refine_line(ck: dict) -> str:
+    """The joint refinement the decoder ran with, where it differs from the fit's (a
+    command's shape_refine=) or the fit does not say."""
+    used = ck.get("shape_refine_m2")
+    fitted = (ck.get("shape_decoder_fit") or {}).get("shape_refine")
+    if not used or used == fitted:
+        return ""
+    return f"; decoded with shape_refine {used:g} m^2 (shape_refine=)"
 
 
 def _fit_line(fit) -> str:

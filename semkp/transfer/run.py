@@ -3,14 +3,15 @@ training data), score every checkpoint on it with every keypoint extraction it h
 
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
-        [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true]
+        [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true] [shape_refine=0.001]
     python -m semkp.transfer report=DIR      # re-render DIR's report from its raw/ alone
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
 (ratio to the in-distribution collection, per factor) and OUT/raw/LABEL.npz (per scan and
 keypoint errors, confidences and plausibilities, to re-analyse without rerunning). Each
 checkpoint's scores are kept in OUT/raw, so a rerun with one more checkpoint scores
-only that one.
+only that one. `shape_refine=` (m^2) decodes every checkpoint with the shape decoder's
+joint refinement at that variance over its stored one (docs/shape.md).
 """
 from __future__ import annotations
 
@@ -114,6 +115,9 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
            "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}}
     if predictor.mirror:  # absent when off: the raws scored before the mirror keep their key
         key["mirror"] = True
+    refine = predictor.decoder.settings.shape_refine if predictor.decoder is not None else 0.0
+    if refine:  # absent when off, likewise (a command's shape_refine= decodes otherwise)
+        key["shape_refine"] = float(refine)
     return json.dumps(key, sort_keys=True)
 
 
@@ -160,10 +164,13 @@ def _load_raw(path: Path, factors: Sequence[Factor], key: str | None) -> dict | 
 def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all",
         n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
         cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
-        log: Callable = print, randomized: str = "randomized", mirror: bool = True) -> dict:
+        log: Callable = print, randomized: str = "randomized", mirror: bool = True,
+        shape_refine: float | None = None) -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
     module docstring and return transfer.json's dict. `mirror`: heats averaged with the
-    mirrored scan's (semkp.models.mirror; False: the single pass)."""
+    mirrored scan's (semkp.models.mirror; False: the single pass). `shape_refine`: the
+    shape decoder's joint refinement (m^2) over each checkpoint's stored value; None
+    keeps it (Predictor.set_shape_refine)."""
     from semkp.inference import load_model
     from semkp.transfer.report import write_report
     if not ckpts:
@@ -187,6 +194,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     raw_all = {}
     for ckpt, label in zip(ckpts, labels):
         predictor = load_model(ckpt, device, mirror=mirror)
+        predictor.set_shape_refine(shape_refine)
         raw_path = out / "raw" / f"{label}.npz"
         key = raw_key(predictor, {f.name: folders[f.name] for f in chosen})
         raw = _load_raw(raw_path, chosen, key)
@@ -199,7 +207,9 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         results["checkpoints"].append({"label": label, "checkpoint": _shown_path(predictor.path),
                                        "backbone": predictor.meta["backbone"].get("_target_"),
                                        "has_shape_model": predictor.decoder is not None,
-                                       "shape_decoder_fit": predictor.meta.get("shape_decoder_fit")})
+                                       "shape_decoder_fit": predictor.meta.get("shape_decoder_fit"),
+                                       "shape_refine_m2": predictor.decoder.settings.shape_refine
+                                       if predictor.decoder is not None else None})
         results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
     add_pooled(results, raw_all, chosen)
@@ -310,7 +320,7 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
     known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
-             "randomized", "mirror", "report"}
+             "randomized", "mirror", "report", "shape_refine"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -347,7 +357,7 @@ def main(argv: Sequence[str]) -> int:
                   o.get("preset", "default"), o.get("out", "experiments/transfer"),
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
                   o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"),
-                  mirror=_bool(o.get("mirror", "true"), "mirror"))
+                  mirror=_bool(o.get("mirror", "true"), "mirror"), shape_refine=o.get("shape_refine"))
     except SemkpError as e:
         err(f"error: {e}")
         return 1
