@@ -115,7 +115,8 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
            "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}}
     if predictor.mirror:  # absent when off: the raws scored before the mirror keep their key
         key["mirror"] = True
-    refine = predictor.decoder.settings.shape_refine if predictor.decoder is not None else 0.0
+    decoder = getattr(predictor, "decoder", None)
+    refine = decoder.settings.shape_refine if decoder is not None else 0.0
     if refine:  # absent when off, likewise (a command's shape_refine= decodes otherwise)
         key["shape_refine"] = float(refine)
     return json.dumps(key, sort_keys=True)
