@@ -322,8 +322,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                              full_cloud=full_cloud, tta=int(tta), tta_fraction=float(tta_fraction),
                              tta_mirror=tta_mirror)
             info = prediction_json(p, predictor.schema, method, radius, threshold,
-                                   predictor.path, source,
-                                   predictor.decoder.settings.shape_refine if predictor.decoder else None)
+                                   predictor.path, source, predictor.shape_refine)
             write_prediction(out_dir, p, predictor.schema, info, png)
         except SemkpError as e:
             summary.failed.append((str(e.path or f), str(e)))

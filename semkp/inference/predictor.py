@@ -159,6 +159,11 @@ class Predictor:
         from semkp.models.mirror import network_heat
         return network_heat(self.net, points, None, self.schema.flip_permutation, self.mirror)
 
+    @property
+    def shape_refine(self) -> float | None:
+        """The joint refinement's variance (m^2) the decoder runs with; None without one."""
+        return self.decoder.settings.shape_refine if self.decoder is not None else None
+
     def set_shape_refine(self, value) -> None:
         """A command's `shape_refine=` (m^2, the shape decoder's joint refinement,
         semkp.shape.DecoderSettings) over the checkpoint's stored value; None keeps it.

@@ -7,8 +7,8 @@ flagged below the low-confidence threshold and the AUROC of 1 - peak heat for la
 errors (and the TTA numbers), and for the affected keypoints their RMSE over the clean
 one with a bootstrap interval over scans (`ratio_interval`), and with a shape model
 the mean plausibility and its AUROC for telling the faulted inputs from the clean ones;
-`input_flags` pools every input for the plausibility as a flag of bad inputs; `goal_lines` checks the occluded keypoints against the
-issue's goal; `_f` formats a number or n/a for those lines and the tables.
+`input_flags` pools every input for the plausibility as a flag of bad inputs;
+`goal_lines` checks the occluded keypoints against the issue's goal; `_f` formats a number or n/a for those lines and the tables.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from semkp.robustness.run import CLEAN, DEFAULT_PCK_CM, Record
-from semkp.inference.bootstrap import N_BOOT, scan_interval
+from semkp.inference.bootstrap import LEVEL, N_BOOT, scan_interval
 from semkp.inference.uncertainty import BAD_ERROR_CM, FLAG_RECALL, auroc
 
 # ----------------------------------------------------------------------------- numbers
@@ -95,7 +95,6 @@ def input_flags(records: Sequence[Record], limit_cm: float | None = None) -> dic
     return out
 
 
-
 def affected_sums(rs: Sequence[Record], reference: Sequence[Record]) -> tuple[list[str], np.ndarray,
                                                                             np.ndarray, np.ndarray]:
     """Per scan, over the affected keypoints of `rs`: the sum of squared errors of `rs`, of
@@ -114,7 +113,7 @@ def affected_sums(rs: Sequence[Record], reference: Sequence[Record]) -> tuple[li
 
 
 def ratio_interval(rs: Sequence[Record], clean: Mapping[str, Record], n_boot: int = N_BOOT,
-                   seed: int = 0, level: float = 0.95) -> dict:
+                   seed: int = 0, level: float = LEVEL) -> dict:
     """The affected keypoints' RMSE over the same keypoints' clean RMSE, and its `level`
     percentile-bootstrap interval resampling scans (affected_sums). The ratio is the
     occlusion goal's number; on a few dozen scans its interval spans about +-0.1-0.2,

@@ -118,12 +118,12 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     if floor is None:
         floor = float(np.clip(net_sd / size, *FLOOR_RANGE))
     model = ShapeModel.fit(configurations, flip_permutation, floor=floor)
-    table = {}
+    table, searched = {}, {}   # validation RMSE and the searched keypoints per setting
     for w in weights:
         for mh in (missing_heats if w > 0 else missing_heats[:1]):
             s = replace(base, weight=float(w), missing_heat=float(mh), shape_refine=0.0)
-            pred = np.stack([search(c, model, s).keypoints for c in cands])
-            table[(float(w), float(mh))] = rmse_cm(pred, truth)
+            searched[(float(w), float(mh))] = np.stack([search(c, model, s).keypoints for c in cands])
+            table[(float(w), float(mh))] = rmse_cm(searched[(float(w), float(mh))], truth)
     best = min(table.values())
     # the smallest weight validation cannot tell from the best (a stronger prior than
     # validation asks for pulls unusual animals towards the training herd: head_lowered's
@@ -133,9 +133,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     w_min = min(w for w, _ in ok)
     chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
-    # the joint refinement moves the searched keypoints only: search once, refine per tau
-    searched = np.stack([search(c, model, replace(settings, shape_refine=0.0)).keypoints for c in cands])
-    by_tau = {float(t): rmse_cm(model.map_refine(searched, float(t)), truth) for t in shape_refines}
+    # the joint refinement moves the searched keypoints only: the chosen setting's, per tau
+    by_tau = {float(t): rmse_cm(model.map_refine(searched[chosen], float(t)), truth)
+              for t in shape_refines}
     best_tau = min(by_tau.values())
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
     settings = replace(settings, shape_refine=tau)

@@ -20,7 +20,6 @@ from semkp.errors import SemkpError
 from semkp.inference.bootstrap import LEVEL, N_BOOT, scan_interval
 
 
-
 def _rmse(e: np.ndarray) -> np.ndarray:
     """RMSE over the last two axes (scans, keypoints)."""
     return np.sqrt(np.mean(e ** 2, axis=(-2, -1)))

@@ -115,8 +115,7 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
            "collections": {k: Path(v).parents[1].name for k, v in sorted(folders.items())}}
     if predictor.mirror:  # absent when off: the raws scored before the mirror keep their key
         key["mirror"] = True
-    decoder = getattr(predictor, "decoder", None)
-    refine = decoder.settings.shape_refine if decoder is not None else 0.0
+    refine = getattr(predictor, "shape_refine", None)
     if refine:  # absent when off, likewise (a command's shape_refine= decodes otherwise)
         key["shape_refine"] = float(refine)
     return json.dumps(key, sort_keys=True)
@@ -209,8 +208,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
                                        "backbone": predictor.meta["backbone"].get("_target_"),
                                        "has_shape_model": predictor.decoder is not None,
                                        "shape_decoder_fit": predictor.meta.get("shape_decoder_fit"),
-                                       "shape_refine_m2": predictor.decoder.settings.shape_refine
-                                       if predictor.decoder is not None else None})
+                                       "shape_refine_m2": predictor.shape_refine})
         results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
     add_pooled(results, raw_all, chosen)
