@@ -92,7 +92,8 @@ def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
 def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterable[tuple],
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
-                    tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINES):
+                    tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINES,
+                    build_sigma: float = 0.0):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -103,7 +104,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
     cheapest placement that stays within it; at those, the smallest `shape_refine`
-    within `tolerance` of its best. Returns (ShapeModel, DecoderSettings, report)."""
+    within `tolerance` of its best. `build_sigma` widens the shape model's covariance by a
+    per-axis scale of that sd (ShapeModel.fit; 0: the herd's own). Returns (ShapeModel,
+    DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth = [], []
     for heat, points, keypoints in scans:
@@ -117,7 +120,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     net_sd = float(np.sqrt(np.mean((refined - truth) ** 2)))           # metres per coordinate
     if floor is None:
         floor = float(np.clip(net_sd / size, *FLOOR_RANGE))
-    model = ShapeModel.fit(configurations, flip_permutation, floor=floor)
+    model = ShapeModel.fit(configurations, flip_permutation, floor=floor, build_sigma=build_sigma)
     table, searched = {}, {}   # validation RMSE and the searched keypoints per setting
     for w in weights:
         for mh in (missing_heats if w > 0 else missing_heats[:1]):
@@ -143,7 +146,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
               "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
-              "shape_refine": tau,
+              "shape_refine": tau, "build_sigma": model.build_sigma,
               "n_fit": model.n_fit}
     return model, settings, report
 
@@ -175,14 +178,16 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
-                mirror: bool = True, refine: bool = False):
+                mirror: bool = True, refine: bool = False, build_sigma: float = 0.0):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
-    unless `mirror` is off; the joint refinement's variance too with `refine`)
+    unless `mirror` is off; the joint refinement's variance too with `refine`; the
+    covariance widened by a per-axis scale of sd `build_sigma`)
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
-                                              shape_refines=SHAPE_REFINE_GRID if refine else SHAPE_REFINES)
+                                              shape_refines=SHAPE_REFINE_GRID if refine else SHAPE_REFINES,
+                                              build_sigma=build_sigma)
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -14,6 +14,14 @@ shape of unit Frobenius norm; the residuals of the aligned shapes give a Gaussia
 (covariance + an isotropic floor `floor**2`, in the mean's unit). The score of a
 configuration is the squared Mahalanobis distance d2 of its aligned residual.
 
+Build (`build_sigma`, opt-in): the herd's covariance widened by a per-axis scale of sd
+build_sigma (the scale augmentation's diag(sx, sy, sz), each ~ N(1, sigma)), so an
+animal wider, deeper or longer for its size than the training herd costs what the
+augmentation says such animals are, not what the narrower herd says. Exact to second
+order by sigma points: every shape and six copies of it, each scaled by
+1 +- sqrt(3.5) * build_sigma along one axis (among the 7, each axis then carries
+variance build_sigma**2 beyond the herd's).
+
 Occlusion: for every "pattern" (all keypoints, or all but one), the model keeps the
 Gaussian of the present keypoints aligned on those alone, and a linear regression of
 the missing keypoint's aligned position on that residual, so a keypoint without heat
@@ -36,6 +44,9 @@ DEFAULT_FLOOR = 0.01
 #: ~2 cm (median, bundled model's validation scans, tau 1e-3), and the 3rd solve is
 #: within 0.7 mm of the 10th (validation RMSE 4.121 against 4.122 cm).
 MAP_ITERATIONS = 3
+#: Sigma-point offset of the build widening: two copies of 7 members at +-k sigma along an
+#: axis give that axis variance 2 k^2 sigma^2 / 7 = sigma^2.
+BUILD_SIGMA_POINT = float(np.sqrt(3.5))
 #: Fewest training configurations for a fit (with their mirror images, twice as many
 #: shapes; the floor keeps the covariance invertible however few there are).
 MIN_CONFIGURATIONS = 3
@@ -117,6 +128,7 @@ class ShapeModel:
     floor: float
     n_fit: int
     size_m: float  # median Frobenius norm of the centred training configurations (metres)
+    build_sigma: float = 0.0  # sd of the per-axis scale the covariance was widened by (0: the herd's own)
 
     @property
     def m(self) -> int:
@@ -124,8 +136,10 @@ class ShapeModel:
 
     # -- fitting ---------------------------------------------------------------------
     @classmethod
-    def fit(cls, keypoints: np.ndarray, flip_permutation, floor: float = DEFAULT_FLOOR) -> "ShapeModel":
-        """keypoints (N, m, 3) metres, one configuration each -> ShapeModel.
+    def fit(cls, keypoints: np.ndarray, flip_permutation, floor: float = DEFAULT_FLOOR,
+            build_sigma: float = 0.0) -> "ShapeModel":
+        """keypoints (N, m, 3) metres, one configuration each -> ShapeModel; `build_sigma`
+        > 0 widens the herd's covariance by a per-axis scale of that sd (module docstring).
 
         SemkpError on too few configurations, a wrong shape or non-finite values."""
         K = np.asarray(keypoints, dtype=np.float64)
@@ -141,8 +155,13 @@ class ShapeModel:
                              f"for {K.shape[1]} keypoints")
         if not floor > 0:
             raise SemkpError(f"shape model: floor = {floor}, expected a positive number")
+        if not 0.0 <= build_sigma < 1.0 / BUILD_SIGMA_POINT:
+            raise SemkpError(f"shape model: build_sigma = {build_sigma}, expected a number in "
+                             f"[0, {1.0 / BUILD_SIGMA_POINT:.3f})")
         size = float(np.median(np.linalg.norm(K - K.mean(1, keepdims=True), axis=(1, 2))))
         data = np.concatenate([K, mirror(K, flip_permutation)])
+        if build_sigma > 0:
+            data = np.concatenate([data] + [data * f for f in build_factors(build_sigma)])
         m = K.shape[1]
         mean = _normalised(data[0] - data[0].mean(0))
         for _ in range(GPA_ITERATIONS):
@@ -160,7 +179,7 @@ class ShapeModel:
             present[j] = False
             patterns.append(_pattern(data, mean, present, floor))
         return cls(mean=mean, patterns=patterns, flip_permutation=tuple(int(p) for p in flip_permutation),
-                   floor=float(floor), n_fit=int(len(K)), size_m=size)
+                   floor=float(floor), n_fit=int(len(K)), size_m=size, build_sigma=float(build_sigma))
 
     # -- scoring ---------------------------------------------------------------------
     def d2(self, X: np.ndarray, pattern: int = 0) -> np.ndarray:
@@ -225,7 +244,7 @@ class ShapeModel:
             pats.append(q)
         return {"kind": "yaw_similarity_gaussian", "mean": self.mean.tolist(), "patterns": pats,
                 "flip_permutation": list(self.flip_permutation), "floor": self.floor,
-                "n_fit": self.n_fit, "size_m": self.size_m}
+                "n_fit": self.n_fit, "size_m": self.size_m, "build_sigma": self.build_sigma}
 
     @classmethod
     def from_meta(cls, meta: dict) -> "ShapeModel":
@@ -244,11 +263,24 @@ class ShapeModel:
                 pats.append(p)
             return cls(mean=np.asarray(meta["mean"], np.float64), patterns=pats,
                        flip_permutation=tuple(meta["flip_permutation"]), floor=float(meta["floor"]),
-                       n_fit=int(meta["n_fit"]), size_m=float(meta["size_m"]))
+                       n_fit=int(meta["n_fit"]), size_m=float(meta["size_m"]),
+                       build_sigma=float(meta.get("build_sigma", 0.0)))
         except (KeyError, TypeError, ValueError) as e:
             if isinstance(e, SemkpError):
                 raise
             raise SemkpError(f"unreadable shape model in the checkpoint meta ({type(e).__name__}: {e})") from None
+
+
+def build_factors(sigma: float) -> list[np.ndarray]:
+    """The six per-axis scale factors (3,) of the build widening's sigma points:
+    1 +- BUILD_SIGMA_POINT * sigma along x, y and z in turn."""
+    out = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            f = np.ones(3)
+            f[axis] += sign * BUILD_SIGMA_POINT * sigma
+            out.append(f)
+    return out
 
 
 def _normalised(X: np.ndarray) -> np.ndarray:

@@ -44,7 +44,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     floor = cfg.get("floor")
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
                                   floor=None if floor in (None, "", "null") else float(floor),
-                                  mirror=mirror, refine=bool(cfg.get("refine")))
+                                  mirror=mirror, refine=bool(cfg.get("refine")),
+                                  build_sigma=build_sigma_of(cfg.get("build_sigma", 0.0)))
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
@@ -54,9 +55,21 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2; validation RMSE {report['val_rmse_cm']}, by "
+            f"{settings.shape_refine:g} m^2, build_sigma {model.build_sigma:g}; validation RMSE {report['val_rmse_cm']}, by "
             f"shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; "
             f"written to {predictor.path}")
+
+
+def build_sigma_of(value) -> float:
+    """The `build_sigma` of a config (a number in [0, 0.5)); SemkpError otherwise."""
+    try:
+        v = float(0.0 if value in (None, "", "null") else value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not 0.0 <= v < 0.5:
+        raise SemkpError(f"build_sigma = {value!r}: expected a number in [0, 0.5) (the sd of "
+                         "the per-axis scale the shape model allows beyond the herd; 0: none)")
+    return v
 
 
 def rewrite_bundle(path: Path, updates: dict) -> None:
