@@ -1,7 +1,7 @@
 """Can the decoder undo the real scan's failure? A synthetic check on a model's own heat.
 
     python experiments/shape_decoder/stretched_legs.py CACHE.pkl [shift=0.12] [hotter=1.1]
-        [weights=0.1,0.3,1] [collections=in_distribution,randomized] [refine=0]
+        [weights=0.1,0.3,1] [collections=in_distribution,randomized] [refine=0] [ckpt=PATH]
 
 On the bundled model a real annotated scan had its front leg tops 10-13 cm too far forward
 and its rear ones 7-15 cm too far back (a leg base 1.09 m long where the animal's is
@@ -13,7 +13,8 @@ longer). Then it decodes with each weight (the checkpoint's placement heat) and 
 RMSE and the share of scans where every leg top is back within 5 cm of its first mode.
 CACHE.pkl: the candidates that headroom.py's `cache=` wrote for a checkpoint. `refine=T`:
 every decoding (clean and stretched) with the joint refinement at variance T (m^2,
-DecoderSettings.shape_refine).
+DecoderSettings.shape_refine). `ckpt=PATH`: decode with that checkpoint's stored shape
+decoder (model and settings) instead of the cache's, e.g. a refit of the same network.
 """
 from __future__ import annotations
 
@@ -41,6 +42,10 @@ def main(argv) -> int:
     args = dict(a.split("=", 1) for a in argv[1:])
     d = pickle.loads(open(argv[0], "rb").read())
     model, S = d["model"], d["settings"]
+    if "ckpt" in args:
+        from semkp.inference import load_model
+        dec = load_model(args["ckpt"]).decoder
+        model, S = dec.model, dec.settings
     S = replace(S, shape_refine=float(args.get("refine", getattr(S, "shape_refine", 0.0))))
     shift, hotter = float(args.get("shift", 0.12)), float(args.get("hotter", 1.1))
     weights = [float(w) for w in args.get("weights", "0.1,0.3,1").split(",")]
