@@ -17,8 +17,8 @@ ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pret
 annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
 floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6 m); null: the network's own validation error
 mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.models.mirror)
-build_sigma: 0.0    # widen the shape model's covariance by a per-axis scale of this sd (0.1: aug=all's scale); 0: the herd's own
-refine: false       # also choose the joint refinement's variance (shape_refine, m^2) on validation; off by default (docs/shape.md)
+build_sigma: 0.1    # the shape model's covariance widened by a per-axis scale of this sd (aug=all's scale.sigma); 0: the herd's own
+refine: true        # also choose the joint refinement's variance (shape_refine, m^2) on validation; false: none (docs/shape.md)
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
 

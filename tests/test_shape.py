@@ -102,6 +102,37 @@ def test_meta_round_trip_and_bad_input(model):
         ShapeModel.fit(np.zeros((5, 6)), PERM)
 
 
+def test_build_widening_forgives_a_wider_animal_not_a_moved_leg():
+    """build_sigma 0.1: one herd shape (no herd variation at all, a small floor) widened by
+    a per-axis scale of sd 0.1. An animal 10 % wider, longer or deeper for its size is one
+    sd of one axis: d2 near 2/3 (the isotropic part of three per-axis scales is the free
+    size, so a single axis' sd-step keeps 2 of its 3 parts), where the herd alone charges
+    it the floor's hundreds; a leg top 10 cm off is no scaling and still costs hundreds."""
+    K = np.repeat(COW[None], 10, 0)
+    herd_only = ShapeModel.fit(K, PERM, floor=3e-3)
+    wide = ShapeModel.fit(K, PERM, floor=3e-3, build_sigma=0.1)
+    c = COW.mean(0)
+    for axis in range(3):
+        f = np.ones(3)
+        f[axis] = 1.1
+        X = (COW - c) * f + c
+        assert 0.4 < wide.d2(X) < 1.0
+        assert herd_only.d2(X) > 80.0
+    Y = COW.copy()
+    Y[1, 1] -= 0.10
+    assert wide.d2(Y) > 250.0 and herd_only.d2(Y) > 250.0
+    assert wide.d2(COW) < 0.01  # the herd shape itself (the mean moves by second-order terms only)
+    # 0 is the herd's own model, exactly; the value survives the checkpoint's meta
+    np.testing.assert_array_equal(ShapeModel.fit(K, PERM, floor=3e-3, build_sigma=0.0).patterns[0]["precision"],
+                                  herd_only.patterns[0]["precision"])
+    back = ShapeModel.from_meta(json.loads(json.dumps(wide.to_meta())))
+    assert back.build_sigma == 0.1 and back.d2(Y) == pytest.approx(wide.d2(Y))
+    old = {k: v for k, v in herd_only.to_meta().items() if k != "build_sigma"}
+    assert ShapeModel.from_meta(old).build_sigma == 0.0  # a checkpoint from before it
+    with pytest.raises(SemkpError, match="build_sigma = -0.1"):
+        ShapeModel.fit(K, PERM, build_sigma=-0.1)
+
+
 def fixed_alignment_energy(X, O, model, tau, transform):
     """|X - O|^2 + tau * d2 with the alignment held at `transform` (written out by hand,
     not through map_refine's matrices): the energy one solve of map_refine minimises."""
@@ -351,14 +382,19 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     info = json.loads(next(tmp_path.glob("*.json")).read_text())
     assert info["method"] == "shape" and info["plausibility"] >= 0
     assert all(isinstance(k["placed"], bool) for k in info["keypoints"])
-    assert fit["shape_refine"] == 0.0 and info["shape_refine_m2"] == 0.0  # off unless asked for
+    # the joint refinement's variance chosen on validation, with the build widening (defaults)
+    from semkp.shape.fit import BUILD_SIGMA, SHAPE_REFINE_GRID
+    assert len(fit["val_rmse_cm_by_shape_refine"]) == len(SHAPE_REFINE_GRID)
+    assert fit["build_sigma"] == BUILD_SIGMA and p.decoder.model.build_sigma == BUILD_SIGMA
+    assert info["shape_refine_m2"] == fit["shape_refine"] == p.decoder.settings.shape_refine
     # shape_refine= over the stored value: the same heat, the keypoints moved together
+    other_tau = 0.005 if fit["shape_refine"] < 0.005 else 0.001
     refined_out = tmp_path / "refine"
     predict_path(tiny_ckpt["ckpt"], tiny_ckpt["root"] / "test", refined_out, progress=False,
-                 log=lambda s: None, png=False, shape_refine=0.001)
+                 log=lambda s: None, png=False, shape_refine=other_tau)
     name = next(tmp_path.glob("*.json")).name
     other = json.loads((refined_out / name).read_text())
-    assert other["shape_refine_m2"] == 0.001 and other["plausibility"] == info["plausibility"]
+    assert other["shape_refine_m2"] == other_tau and other["plausibility"] == info["plausibility"]
     moved = [np.linalg.norm(np.subtract(a["position"], b["position"]))
              for a, b in zip(info["keypoints"], other["keypoints"])]
     assert max(moved) > 1e-4
@@ -377,13 +413,18 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     shutil.copy(tiny_ckpt["ckpt"], ck)
     base = [sys.executable, "-m", "semkp.shape", "synthetic@data.source.generator=tiny",
             f"data.source.cache_dir={tiny_ckpt['cache']}", "data.num_workers=0"]
-    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true"], capture_output=True, text=True)
+    r = subprocess.run(base + [f"ckpt={ck}", "build_sigma=0.7"], capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "build_sigma = 0.7: expected a number in [0, 0.5)" in r.stderr
+    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "build_sigma=0.05"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "shape decoder: fitted on" in r.stdout
     from semkp.inference import read_checkpoint
     from semkp.shape.fit import SHAPE_REFINE_GRID
     meta = read_checkpoint(ck)["hyper_parameters"]["meta"]
     assert meta["shape_decoder_fit"]["floor"] == 0.02
+    assert meta["shape_decoder"]["model"]["build_sigma"] == meta["shape_decoder_fit"]["build_sigma"] == 0.05
     # refine=true: the joint refinement's variance chosen on validation too, and stored
     by_tau = meta["shape_decoder_fit"]["val_rmse_cm_by_shape_refine"]
     assert len(by_tau) == len(SHAPE_REFINE_GRID)

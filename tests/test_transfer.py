@@ -106,13 +106,16 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     older = json.dumps({**json.loads(stored), "decoder_version": DECODER_VERSION - 1}, sort_keys=True)
     assert _load_raw(tmp_path / "raw/tiny.npz", chosen, older) is None
     # shape_refine= decodes the same heats otherwise: its own key, scored again, and said
+    from semkp.inference import load_model
+    stored_tau = load_model(tiny_ckpt["ckpt"]).decoder.settings.shape_refine
+    assert json.loads(stored).get("shape_refine", 0.0) == stored_tau  # absent when 0
+    tau = 0.005 if stored_tau < 0.005 else 0.001
     refined_run = run([str(tiny_ckpt["ckpt"])], ["tiny"], "hip_height_up,far_side", n=2, preset="tiny",
                       out=tmp_path / "refine", cache_dir=tiny_ckpt["cache"], log=lambda s: None,
-                      shape_refine=0.001)
-    assert "shape_refine" not in json.loads(stored)
-    assert json.loads(str(np.load(tmp_path / "refine/raw/tiny.npz")["__key__"]))["shape_refine"] == 0.001
-    assert refined_run["checkpoints"][0]["shape_refine_m2"] == 0.001
-    assert "decoded with shape_refine 0.001 m^2" in (tmp_path / "refine/transfer.md").read_text()
+                      shape_refine=tau)
+    assert json.loads(str(np.load(tmp_path / "refine/raw/tiny.npz")["__key__"]))["shape_refine"] == tau
+    assert refined_run["checkpoints"][0]["shape_refine_m2"] == tau
+    assert f"decoded with shape_refine {tau:g} m^2" in (tmp_path / "refine/transfer.md").read_text()
     assert (refined_run["scores"]["tiny"][REFERENCE]["refined"] == per[REFERENCE]["refined"])
     assert refined_run["scores"]["tiny"][REFERENCE]["shape"]["rmse_cm"] != per[REFERENCE]["shape"]["rmse_cm"]
     # the decoder against refined, paired over the same scans, in the json and the report

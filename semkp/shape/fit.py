@@ -7,8 +7,8 @@
   own error on the validation scans) and the decoder's `weight` and `missing_heat` (the
   smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
   term only as strong as the validation scans ask for; at it, the cheapest placement
-  within TOLERANCE), then, when asked for, the joint refinement's `shape_refine` the same
-  way.
+  within TOLERANCE), then the joint refinement's `shape_refine` the same way (unless
+  switched off).
   Never a test set.
 - `fit_decoder(...)`: both, for a network, annotations and a validation loader
   (training's last step, and `python -m semkp.shape` for an existing checkpoint).
@@ -41,15 +41,22 @@ WEIGHTS = (0.1,)
 #: Heats a placed keypoint is charged as (-log: 9.2, 6.9, 4.6, 3.0).
 MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: Error variances (m^2 per coordinate) of the searched keypoints tried for the joint
-#: refinement (DecoderSettings.shape_refine) when it is asked for (`shape_refine=true` in
-#: training's model config, `refine=true` for python -m semkp.shape), after weight and
+#: refinement (DecoderSettings.shape_refine) unless switched off (`model.shape_refine=false`
+#: in training, `refine=false` for python -m semkp.shape), after weight and
 #: placement are chosen: the smallest within TOLERANCE of the best. 1e-3 is (3.2 cm)^2,
 #: about the network's own error per coordinate.
 SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
-#: What is tried by default: none. The pre-registered test (experiments/shape_decoder/
-#: preregistered_2026-12-22.md, eighth) lowered every test RMSE of both recipes, but the
-#: bundled model's largest transfer ratio rose to 1.336 (> 1.3), so it is not the default.
-SHAPE_REFINES = (0.0,)
+#: What is tried by default: the whole grid. A pre-registered test (experiments/shape_decoder/
+#: preregistered_2026-12-22.md, ninth) adopted the refinement together with the build
+#: widening (BUILD_SIGMA): alone (eighth) it lowered every test RMSE but pulled builds
+#: unlike the herd towards it (the bundled model's largest transfer ratio 1.336 > 1.3).
+SHAPE_REFINES = SHAPE_REFINE_GRID
+#: The shape model's build widening by default (ShapeModel.fit's build_sigma): the sd of
+#: the per-axis scale the network is trained to expect (aug=all's scale.sigma), so the
+#: prior charges a wider, deeper or longer animal no more than that augmentation says.
+#: Adopted by the ninth pre-registered test: the bundled PointNet++'s and KPConv's mean
+#: transfer RMSE 4.756 -> 4.220 and 4.318 -> 3.830 cm, no collection worse.
+BUILD_SIGMA = 0.1
 #: The weakest weight (and at it the cheapest placement) within this share of the best
 #: validation RMSE is chosen.
 TOLERANCE = 0.01
@@ -93,7 +100,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
                     tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINES,
-                    build_sigma: float = 0.0):
+                    build_sigma: float = BUILD_SIGMA):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -105,7 +112,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
     cheapest placement that stays within it; at those, the smallest `shape_refine`
     within `tolerance` of its best. `build_sigma` widens the shape model's covariance by a
-    per-axis scale of that sd (ShapeModel.fit; 0: the herd's own). Returns (ShapeModel,
+    per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth = [], []
@@ -178,7 +185,7 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
-                mirror: bool = True, refine: bool = False, build_sigma: float = 0.0):
+                mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
@@ -187,7 +194,7 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
-                                              shape_refines=SHAPE_REFINE_GRID if refine else SHAPE_REFINES,
+                                              shape_refines=SHAPE_REFINES if refine else (0.0,),
                                               build_sigma=build_sigma)
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -14,11 +14,11 @@ shape of unit Frobenius norm; the residuals of the aligned shapes give a Gaussia
 (covariance + an isotropic floor `floor**2`, in the mean's unit). The score of a
 configuration is the squared Mahalanobis distance d2 of its aligned residual.
 
-Build (`build_sigma`, opt-in): the herd's covariance widened by a per-axis scale of sd
-build_sigma (the scale augmentation's diag(sx, sy, sz), each ~ N(1, sigma)), so an
-animal wider, deeper or longer for its size than the training herd costs what the
-augmentation says such animals are, not what the narrower herd says. Exact to second
-order by sigma points: every shape and six copies of it, each scaled by
+Build (`build_sigma`; semkp.shape.fit fits with 0.1): the herd's covariance widened by a
+per-axis scale of sd build_sigma (the scale augmentation's diag(sx, sy, sz), each
+~ N(1, sigma)), so an animal wider, deeper or longer for its size than the training herd
+costs what the augmentation says such animals are, not what the narrower herd says.
+Exact to second order by sigma points: every shape and six copies of it, each scaled by
 1 +- sqrt(3.5) * build_sigma along one axis (among the 7, each axis then carries
 variance build_sigma**2 beyond the herd's).
 

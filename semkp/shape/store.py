@@ -23,9 +23,10 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp import pretrained
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
-    from semkp.shape.fit import configurations_of, fit_decoder, read_annotation_folder
+    from semkp.shape.fit import BUILD_SIGMA, configurations_of, fit_decoder, read_annotation_folder
 
     mirror = bool(cfg.get("mirror", True))
+    build_sigma = build_sigma_of(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -44,8 +45,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     floor = cfg.get("floor")
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
                                   floor=None if floor in (None, "", "null") else float(floor),
-                                  mirror=mirror, refine=bool(cfg.get("refine")),
-                                  build_sigma=build_sigma_of(cfg.get("build_sigma", 0.0)))
+                                  mirror=mirror, refine=bool(cfg.get("refine", True)),
+                                  build_sigma=build_sigma)
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
