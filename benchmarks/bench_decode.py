@@ -8,7 +8,7 @@ channel given a second, hotter mode 30 cm away (the search then has to look at m
 configurations). The network's time is excluded: only `decode_scan` (candidates: top-k,
 mode suppression, refinement; then the branch-and-bound search) is timed, on one thread.
 Times: median and max over scans of the min wall time of --repeat runs, and the number
-of configurations the search scored; the last column times the opt-in joint refinement
+of configurations the search scored; the last column times the joint refinement
 (ShapeModel.map_refine at tau 1e-3 m^2) on its own, which `decode_scan` adds when the
 checkpoint's shape_refine is on.
 
