@@ -75,7 +75,7 @@ class KeypointModule(L.LightningModule):
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
-                 shape_refine: bool, shape_build_sigma: float | None = None, meta: dict | None = None):
+                 shape_refine: bool, shape_build_sigma: float, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -230,15 +230,14 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
-        from semkp.shape.fit import BUILD_SIGMA, configurations_of, fit_decoder
+        from semkp.shape.fit import configurations_of, fit_decoder
         from semkp.shape.store import build_sigma_of
         try:
             decoder, report = fit_decoder(self.net, configurations_of(files["train"]), dm.eval_loader("val"),
                                           dm.schema.flip_permutation, self.device,
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine),
-                                          build_sigma=BUILD_SIGMA if self.hparams.shape_build_sigma is None
-                                          else build_sigma_of(self.hparams.shape_build_sigma))
+                                          build_sigma=build_sigma_of(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)
             return
