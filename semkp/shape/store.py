@@ -51,7 +51,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
     if bundled:
-        rewrite_bundle(predictor.path, updates)
+        rewrite_bundle(predictor.path, updates, log)
     else:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
@@ -73,20 +73,29 @@ def build_sigma_of(value) -> float:
     return v
 
 
-def rewrite_bundle(path: Path, updates: dict) -> None:
+def rewrite_bundle(path: Path, updates: dict, log: Callable = print) -> None:
     """The bundled weights file with `updates` in its meta (weights untouched) and
-    provenance.json's sha256 / bytes / shape_decoder entries to match, both atomically."""
+    provenance.json's sha256 / bytes / shape_decoder entries to match, both atomically.
+    Its recorded tiny-preset metrics (`tiny_metrics`, which a slow test reproduces) are
+    computed again with the new decoder, on the new file before it replaces the old one."""
+    import tempfile
     from semkp import pretrained
+    from semkp.pretrained.export import tiny_metrics
     raw = torch.load(path, map_location="cpu", weights_only=True)
     if raw.get("format") != pretrained.FORMAT:
         raise SemkpError("not a bundled-weights file", path)
     raw["meta"].update(updates)
-    with io.atomic_path(path) as tmp:
-        torch.save(raw, tmp)
-    data = Path(path).read_bytes()
     prov_path = Path(pretrained.PROVENANCE)
     prov = json.loads(prov_path.read_text()) if prov_path.is_file() else {}
+    with tempfile.TemporaryDirectory() as d:
+        new = Path(d) / Path(path).name
+        torch.save(raw, new)
+        if prov.get("tiny_metrics"):
+            prov["tiny_metrics"] = tiny_metrics(new, log=log)
+        data = new.read_bytes()
     prov.update(sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
                 shape_decoder=updates.get("shape_decoder_fit"))
+    with io.atomic_path(path) as tmp:
+        tmp.write_bytes(data)
     with io.atomic_path(prov_path) as tmp:
         tmp.write_text(json.dumps(prov, indent=1) + "\n")
