@@ -231,13 +231,13 @@ class KeypointModule(L.LightningModule):
         if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
         from semkp.shape.fit import configurations_of, fit_decoder
-        from semkp.shape.store import build_sigma_of
+        from semkp.shape.model import check_build_sigma
         try:
             decoder, report = fit_decoder(self.net, configurations_of(files["train"]), dm.eval_loader("val"),
                                           dm.schema.flip_permutation, self.device,
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine),
-                                          build_sigma=build_sigma_of(self.hparams.shape_build_sigma))
+                                          build_sigma=check_build_sigma(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)
             return

@@ -44,13 +44,10 @@ MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: refinement (DecoderSettings.shape_refine) unless switched off (`model.shape_refine=false`
 #: in training, `refine=false` for python -m semkp.shape), after weight and
 #: placement are chosen: the smallest within TOLERANCE of the best. 1e-3 is (3.2 cm)^2,
-#: about the network's own error per coordinate.
+#: about the network's own error per coordinate. On by default since the ninth
+#: pre-registered test (experiments/shape_decoder/preregistered_2026-12-22.md), with
+#: BUILD_SIGMA: alone (eighth) it pulled builds unlike the herd towards it.
 SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
-#: What is tried by default: the whole grid. A pre-registered test (experiments/shape_decoder/
-#: preregistered_2026-12-22.md, ninth) adopted the refinement together with the build
-#: widening (BUILD_SIGMA): alone (eighth) it lowered every test RMSE but pulled builds
-#: unlike the herd towards it (the bundled model's largest transfer ratio 1.336 > 1.3).
-SHAPE_REFINES = SHAPE_REFINE_GRID
 #: The shape model's build widening by default (ShapeModel.fit's build_sigma): the sd of
 #: the per-axis scale the network is trained to expect (aug=all's scale.sigma), so the
 #: prior charges a wider, deeper or longer animal no more than that augmentation says.
@@ -99,7 +96,7 @@ def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
 def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterable[tuple],
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
-                    tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINES,
+                    tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINE_GRID,
                     build_sigma: float = BUILD_SIGMA):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
@@ -194,7 +191,7 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
-                                              shape_refines=SHAPE_REFINES if refine else (0.0,),
+                                              shape_refines=SHAPE_REFINE_GRID if refine else (0.0,),
                                               build_sigma=build_sigma)
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

@@ -47,6 +47,9 @@ MAP_ITERATIONS = 3
 #: Sigma-point offset of the build widening: two copies of 7 members at +-k sigma along an
 #: axis give that axis variance 2 k^2 sigma^2 / 7 = sigma^2.
 BUILD_SIGMA_POINT = float(np.sqrt(3.5))
+#: build_sigma is refused from this on: the sigma points' smallest factor 1 - sqrt(3.5) * 0.5
+#: (0.065) is still a scale, not a collapse or a mirror.
+MAX_BUILD_SIGMA = 0.5
 #: Fewest training configurations for a fit (with their mirror images, twice as many
 #: shapes; the floor keeps the covariance invertible however few there are).
 MIN_CONFIGURATIONS = 3
@@ -155,9 +158,7 @@ class ShapeModel:
                              f"for {K.shape[1]} keypoints")
         if not floor > 0:
             raise SemkpError(f"shape model: floor = {floor}, expected a positive number")
-        if not 0.0 <= build_sigma < 1.0 / BUILD_SIGMA_POINT:
-            raise SemkpError(f"shape model: build_sigma = {build_sigma}, expected a number in "
-                             f"[0, {1.0 / BUILD_SIGMA_POINT:.3f})")
+        build_sigma = check_build_sigma(build_sigma)
         size = float(np.median(np.linalg.norm(K - K.mean(1, keepdims=True), axis=(1, 2))))
         data = np.concatenate([K, mirror(K, flip_permutation)])
         if build_sigma > 0:
@@ -269,6 +270,19 @@ class ShapeModel:
             if isinstance(e, SemkpError):
                 raise
             raise SemkpError(f"unreadable shape model in the checkpoint meta ({type(e).__name__}: {e})") from None
+
+
+def check_build_sigma(value) -> float:
+    """`build_sigma` as a float (None or "" or "null": 0, none); SemkpError unless in
+    [0, MAX_BUILD_SIGMA). The one check: ShapeModel.fit, training and python -m semkp.shape."""
+    try:
+        v = float(0.0 if value in (None, "", "null") else value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not 0.0 <= v < MAX_BUILD_SIGMA:
+        raise SemkpError(f"build_sigma = {value!r}: expected a number in [0, {MAX_BUILD_SIGMA:g}) (the sd "
+                         "of the per-axis scale the shape model allows beyond the herd; 0: none)")
+    return v
 
 
 def build_factors(sigma: float) -> list[np.ndarray]:

@@ -24,9 +24,10 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.fit import BUILD_SIGMA, configurations_of, fit_decoder, read_annotation_folder
+    from semkp.shape.model import check_build_sigma
 
     mirror = bool(cfg.get("mirror", True))
-    build_sigma = build_sigma_of(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
+    build_sigma = check_build_sigma(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -59,18 +60,6 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
             f"{settings.shape_refine:g} m^2, build_sigma {model.build_sigma:g}; validation RMSE {report['val_rmse_cm']}, by "
             f"shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; "
             f"written to {predictor.path}")
-
-
-def build_sigma_of(value) -> float:
-    """The `build_sigma` of a config (a number in [0, 0.5)); SemkpError otherwise."""
-    try:
-        v = float(0.0 if value in (None, "", "null") else value)
-    except (TypeError, ValueError):
-        v = float("nan")
-    if not 0.0 <= v < 0.5:
-        raise SemkpError(f"build_sigma = {value!r}: expected a number in [0, 0.5) (the sd of "
-                         "the per-axis scale the shape model allows beyond the herd; 0: none)")
-    return v
 
 
 def rewrite_bundle(path: Path, updates: dict, log: Callable = print) -> None:
