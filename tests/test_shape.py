@@ -184,6 +184,14 @@ def test_joint_refinement_moves_a_keypoint_off_its_place_back():
     # model cannot tell which keypoint is wrong), but the configuration's error falls
     assert after[[0, 2, 3, 4, 5]].max() < 0.03
     assert np.sqrt(np.mean(after ** 2)) < 0.6 * np.sqrt(np.mean(before ** 2))
+    # per-keypoint weights: all 1 is the unweighted solve; the wrong keypoint weighted
+    # near 0 is left to the others, so it comes back almost exactly and they stay put
+    np.testing.assert_allclose(exact.map_refine(O, 1e-3, weights=np.ones(6)), Y, atol=1e-12)
+    w = np.ones(6)
+    w[1] = 1e-4
+    weighted = np.linalg.norm(exact.map_refine(O, 1e-3, weights=w) - X, axis=1)
+    assert weighted[1] < 0.1 * before[1] and weighted[1] < after[1]
+    assert weighted[[0, 2, 3, 4, 5]].max() < after[[0, 2, 3, 4, 5]].max()
     with pytest.raises(SemkpError, match=r"shape_refine = -0.1, expected >= 0 \(m\^2\)"):
         DecoderSettings(shape_refine=-0.1).check()
 

@@ -8,9 +8,9 @@ by the heat of the place the search chose for it (w_j = heat_j, or sqrt(heat_j);
 placed keypoint has missing_heat), so a keypoint the heat barely supports is left more
 to the others and the herd's shape. CKPT's decoder searches each input once (tau 0);
 its keypoints, chosen heats and truth are cached in CACHE.pkl (written on the first run)
-and refined per variant and tau. Inputs: validation_occlusions.py's (the validation
-split clean, each keypoint's two main cameras dropped in turn, each lower row lost; never
-test scans). Prints the RMSE of the scored keypoints per input kind.
+and refined per variant and tau (ShapeModel.map_refine's `weights`). Inputs:
+validation_occlusions.py's (the validation split clean, each keypoint's two main cameras
+dropped in turn, each lower row lost; never test scans). Prints the RMSE of the scored keypoints per input kind.
 """
 import sys, pickle
 from dataclasses import replace
@@ -42,23 +42,6 @@ except FileNotFoundError:
         rows.append((key, scored, truth, d.keypoints, h))
     pickle.dump(rows, open(cache, "wb"))
 
-def refine_w(O, tau, w, it=3):
-    from semkp.shape.model import similarity_align
-    m = model.m; p = model.patterns[0]
-    centre = np.eye(m) - 1.0 / m
-    o = O.reshape(3 * m); W = np.repeat(w, 3)
-    X = O
-    for _ in range(it):
-        _, _, (scale, cos, sin, _, mc) = similarity_align(X, model.mean)
-        R = np.array([[cos, -sin, 0], [sin, cos, 0], [0, 0, 1.0]])
-        B = np.einsum("ij,kl->ikjl", centre, R).reshape(3 * m, 3 * m)
-        sB = scale * B
-        BtP = sB.T @ p["precision"]
-        A = np.diag(W) + tau * BtP @ sB
-        b = W * o + tau * (BtP @ (model.mean - mc).reshape(3 * m))
-        X = np.linalg.solve(A, b).reshape(O.shape)
-    return X
-
 keys = sorted(set(r[0] for r in rows), key=lambda k: (k != "clean", k))
 for mode in ("uniform", "heat", "heat_sqrt"):
     for tau in (5e-4, 1e-3, 2e-3):
@@ -68,7 +51,7 @@ for mode in ("uniform", "heat", "heat_sqrt"):
             for k, scored, truth, O, h in rows:
                 if k != key: continue
                 w = np.ones_like(h) if mode == "uniform" else (h if mode == "heat" else np.sqrt(h))
-                X = refine_w(O, tau, w)
+                X = model.map_refine(O, tau, weights=w)
                 e = np.linalg.norm(X - truth, axis=1) * 100
                 sq += list(e[scored] ** 2)
             out.append(f"{key}: {np.sqrt(np.mean(sq)):.3f}")

@@ -200,7 +200,8 @@ class ShapeModel:
         y = p["missing_mean"] + rp @ p["regress"].T                     # (..., 3) aligned
         return unalign(y[..., None, :], tr)[..., 0, :]
 
-    def map_refine(self, O: np.ndarray, tau: float, iterations: int = MAP_ITERATIONS) -> np.ndarray:
+    def map_refine(self, O: np.ndarray, tau: float, iterations: int = MAP_ITERATIONS,
+                   weights: np.ndarray | None = None) -> np.ndarray:
         """The most probable configuration near observed keypoints O (..., m, 3) metres.
 
         X minimises |X - O|^2 + tau * d2(X): O's keypoints carry an error of variance tau
@@ -209,7 +210,10 @@ class ShapeModel:
         error against the herd's spread allows (directions the herd varies in little
         move most). With the alignment (yaw, scale, centroid) held at the current X, the
         residual is linear in X and the minimum is one (3m, 3m) solve; `iterations`
-        re-align and solve again. tau = 0 returns O. -> (..., m, 3) metres."""
+        re-align and solve again. tau = 0 returns O. `weights` (..., m), optional: each
+        keypoint's observation term scaled by it (its error variance tau / weight; None:
+        all 1), so a keypoint weighted near 0 is left to the others and the shape.
+        -> (..., m, 3) metres."""
         O = np.asarray(O, dtype=np.float64)
         if not tau > 0:
             return O.copy()
@@ -217,6 +221,8 @@ class ShapeModel:
         p = self.patterns[0]
         centre = np.eye(m) - 1.0 / m                       # X - centroid = centre @ X
         o = O.reshape(*O.shape[:-2], 3 * m)
+        w = np.ones(O.shape[:-1]) if weights is None else np.broadcast_to(np.asarray(weights, np.float64), O.shape[:-1])
+        W = np.repeat(w, 3, axis=-1)                       # (..., 3m), row-major like o
         X = O
         for _ in range(int(iterations)):
             _, _, (scale, cos, sin, _, mc) = similarity_align(X, self.mean)
@@ -227,8 +233,8 @@ class ShapeModel:
             B = np.einsum("ij,...kl->...ikjl", centre, R).reshape(*O.shape[:-2], 3 * m, 3 * m)
             sB = scale[..., None, None] * B
             BtP = np.swapaxes(sB, -1, -2) @ p["precision"]
-            A = np.eye(3 * m) + tau * BtP @ sB
-            b = o + tau * (BtP @ (self.mean - mc).reshape(3 * m))
+            A = W[..., :, None] * np.eye(3 * m) + tau * BtP @ sB
+            b = W * o + tau * (BtP @ (self.mean - mc).reshape(3 * m))
             X = np.linalg.solve(A, b[..., None])[..., 0].reshape(O.shape)
         return X
 
