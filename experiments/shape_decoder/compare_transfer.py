@@ -47,10 +47,8 @@ def main(base_path: str, cand_path: str, others: dict[str, str]) -> None:
     if bkey["collections"] != ckey["collections"]:
         raise SystemExit("the two raw files were scored on different collections")
     extra = {n: load(p)[0] for n, p in others.items()}
-    names = [c for c in ckey["collections"] if (c, "shape") in cand]
-    names = [REFERENCE] + sorted((c for c in names if c != REFERENCE),
-                                 key=lambda c: list(ckey["collections"]).index(c))
-    ood = [c for c in names if c != REFERENCE]
+    ood = [c for c in ckey["collections"] if c != REFERENCE and (c, "shape") in cand]
+    names = [REFERENCE] + ood
     head = ["collection", "refined", "base shape"] + list(extra) + ["candidate shape",
             "candidate - base [95 %]", "verdict", "ratio base -> candidate", "> 10 cm refined / base / candidate"]
     print("| " + " | ".join(head) + " |")
