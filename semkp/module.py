@@ -75,7 +75,7 @@ class KeypointModule(L.LightningModule):
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
-                 shape_refine: bool, shape_build_sigma: float, meta: dict | None = None):
+                 shape_refine: bool, shape_fit: bool, shape_build_sigma: float, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -237,6 +237,7 @@ class KeypointModule(L.LightningModule):
                                           dm.schema.flip_permutation, self.device,
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine),
+                                          heat_fit=bool(self.hparams.shape_fit),
                                           build_sigma=check_build_sigma(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)

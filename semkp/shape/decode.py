@@ -29,6 +29,10 @@
    to the most probable configuration under the shape model (ShapeModel.map_refine):
    the search chooses which hot place each keypoint is, this says where in it. tau is
    chosen on the validation split (semkp.shape.fit); 0 leaves the search's keypoints.
+   Before it (`heat_fit` = radius > 0), each searched keypoint is fitted to the shape of
+   its heat within that radius (semkp.inference.heat_fit: every nearby point's heat says
+   how far it is from the keypoint), which places it between points, or in a hole, where
+   the heat-weighted mean of the refinement cannot. Radius chosen on validation too.
 """
 from __future__ import annotations
 
@@ -40,6 +44,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
+from semkp.inference.heat_fit import fit_keypoints
 from semkp.shape.model import ShapeModel
 
 #: Bumped whenever a change makes the decoder return other keypoints for the same heat
@@ -70,6 +75,9 @@ class DecoderSettings:
     radius: float = 0.03           # metres: the sub-point refinement (as `refined`)
     shape_refine: float = 0.0      # m^2: the searched keypoints' error variance in the
                                    # joint MAP refinement (0: none; ShapeModel.map_refine)
+    heat_fit: float = 0.0          # m: radius of the heat fit of each searched keypoint
+                                   # (0: none; semkp.inference.heat_fit), before the
+                                   # joint refinement
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -82,6 +90,8 @@ class DecoderSettings:
             raise SemkpError("shape decoder: radius and nms_radius must be positive metres")
         if not self.shape_refine >= 0:
             raise SemkpError(f"shape decoder: shape_refine = {self.shape_refine}, expected >= 0 (m^2)")
+        if not self.heat_fit >= 0:
+            raise SemkpError(f"shape decoder: heat_fit = {self.heat_fit}, expected >= 0 metres (0: off)")
         return self
 
     def to_meta(self) -> dict:
@@ -297,8 +307,24 @@ def configuration_energy(heat_at: np.ndarray, d2: float, s: DecoderSettings) -> 
 
 def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
                 settings: DecoderSettings) -> Decoded:
-    """heat (n, m), points (n, 3) of one scan -> Decoded."""
-    return search(find_candidates(heat, points, settings), model, settings)
+    """heat (n, m), points (n, 3) of one scan -> Decoded: the searched configuration,
+    each keypoint the search chose a heat mode for fitted to its heat (`heat_fit`), then
+    all moved together by the joint refinement (`shape_refine`)."""
+    cands = find_candidates(heat, points, settings)
+    if not settings.heat_fit > 0:
+        return search(cands, model, settings)
+    d = search(cands, model, replace(settings, shape_refine=0.0))
+    X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit)
+    return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine)))
+
+
+def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
+                 placed: np.ndarray, radius: float) -> np.ndarray:
+    """The searched keypoints (m, 3) metres, each fitted to its heat within `radius`
+    (semkp.inference.heat_fit) but a placed one (it has no heat to fit) -> (m, 3)."""
+    start = torch.from_numpy(np.asarray(keypoints, np.float64))[None]
+    X = fit_keypoints(heat[None], points[None], start, float(radius))[0].numpy()
+    return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
 
 
 @dataclass

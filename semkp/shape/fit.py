@@ -25,7 +25,7 @@ from lightning.fabric.utilities.apply_func import move_data_to_device
 
 from semkp import io
 from semkp.errors import SemkpError
-from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, search
+from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, fit_searched, search
 from semkp.shape.model import ShapeModel
 
 #: Shape weights tried on the validation scans. One: a validation split drawn from the
@@ -48,6 +48,14 @@ MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: pre-registered test (experiments/shape_decoder/preregistered_2026-12-22.md), with
 #: BUILD_SIGMA: alone (eighth) it pulled builds unlike the herd towards it.
 SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+#: Radii (m) of the heat fit (DecoderSettings.heat_fit) tried on validation unless switched
+#: off (`model.shape_fit=false` in training, `fit=false` for python -m semkp.shape),
+#: jointly with the joint refinement's variance (the fit makes the searched keypoints
+#: surer, so the refinement they want changes): the smallest radius whose best validation
+#: RMSE is within TOLERANCE of the best, then at it the smallest variance within
+#: TOLERANCE. 0 is off. On two models' validation scans 0.2-0.25 m did best, 0.1 gained
+#: a third of that (experiments/heat_fit/).
+HEAT_FIT_GRID = (0.0, 0.1, 0.15, 0.2, 0.25, 0.3)
 #: The shape model's build widening by default (ShapeModel.fit's build_sigma): the sd of
 #: the per-axis scale the network is trained to expect (aug=all's scale.sigma), so the
 #: prior charges a wider, deeper or longer animal no more than that augmentation says.
@@ -97,7 +105,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
                     tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINE_GRID,
-                    build_sigma: float = BUILD_SIGMA):
+                    build_sigma: float = BUILD_SIGMA, heat_fits: Sequence[float] = HEAT_FIT_GRID):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -107,15 +115,19 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     network's usual error costs no more than the herd's spread says), clipped to
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
-    cheapest placement that stays within it; at those, the smallest `shape_refine`
-    within `tolerance` of its best. `build_sigma` widens the shape model's covariance by a
+    cheapest placement that stays within it; at those, the heat fit's radius and the
+    joint refinement's `shape_refine` together (every pair of `heat_fits` and
+    `shape_refines` scored): the smallest radius whose best RMSE is within `tolerance` of
+    the best of all, and at it the smallest `shape_refine` within `tolerance` of that
+    radius' best. `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
-    cands, truth = [], []
+    cands, truth, clouds = [], [], []
     for heat, points, keypoints in scans:
         cands.append(find_candidates(heat, points, base))
         truth.append(np.asarray(keypoints, np.float64))
+        clouds.append((heat, points))
     if not cands:
         raise SemkpError("shape decoder: no validation scans to choose its weight on")
     truth = np.stack(truth)
@@ -128,9 +140,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     table, searched = {}, {}   # validation RMSE and the searched keypoints per setting
     for w in weights:
         for mh in (missing_heats if w > 0 else missing_heats[:1]):
-            s = replace(base, weight=float(w), missing_heat=float(mh), shape_refine=0.0)
-            searched[(float(w), float(mh))] = np.stack([search(c, model, s).keypoints for c in cands])
-            table[(float(w), float(mh))] = rmse_cm(searched[(float(w), float(mh))], truth)
+            s = replace(base, weight=float(w), missing_heat=float(mh), shape_refine=0.0, heat_fit=0.0)
+            searched[(float(w), float(mh))] = [search(c, model, s) for c in cands]
+            table[(float(w), float(mh))] = rmse_cm(np.stack([d.keypoints for d in searched[(float(w), float(mh))]]), truth)
     best = min(table.values())
     # the smallest weight validation cannot tell from the best (a stronger prior than
     # validation asks for pulls unusual animals towards the training herd: head_lowered's
@@ -140,17 +152,28 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     w_min = min(w for w, _ in ok)
     chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
-    # the joint refinement moves the searched keypoints only: the chosen setting's, per tau
-    by_tau = {float(t): rmse_cm(model.map_refine(searched[chosen], float(t)), truth)
-              for t in shape_refines}
+    # the heat fit and the joint refinement move the chosen setting's searched keypoints
+    # only: scored per (radius, tau) on them, as decode_scan applies them
+    by_pair = {}
+    for radius in heat_fits:
+        X = np.stack([fit_searched(h, p, d.keypoints, d.placed, float(radius)) if radius > 0
+                      else d.keypoints for (h, p), d in zip(clouds, searched[chosen])])
+        for t in shape_refines:
+            by_pair[(float(radius), float(t))] = rmse_cm(model.map_refine(X, float(t)), truth)
+    best_all = min(by_pair.values())
+    best_at = {r: min(v for (rr, _), v in by_pair.items() if rr == r) for r, _ in by_pair}
+    radius = min(r for r, v in best_at.items() if v <= best_all * (1.0 + tolerance))
+    by_tau = {t: v for (r, t), v in by_pair.items() if r == radius}
     best_tau = min(by_tau.values())
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
-    settings = replace(settings, shape_refine=tau)
+    settings = replace(settings, shape_refine=tau, heat_fit=radius)
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
               "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
               "shape_refine": tau, "build_sigma": model.build_sigma,
+              "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in best_at.items()},
+              "heat_fit": radius,
               "n_fit": model.n_fit}
     return model, settings, report
 
@@ -182,16 +205,19 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
-                mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA):
+                mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA,
+                heat_fit: bool = True):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
-    unless `mirror` is off; the joint refinement's variance too with `refine`; the
+    unless `mirror` is off; the joint refinement's variance too with `refine`, and the
+    heat fit's radius with `heat_fit`; the
     covariance widened by a per-axis scale of sd `build_sigma`)
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
                                               shape_refines=SHAPE_REFINE_GRID if refine else (0.0,),
-                                              build_sigma=build_sigma)
+                                              build_sigma=build_sigma,
+                                              heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,))
     report["mirror"] = bool(mirror)
     return ShapeDecoder(model, settings), report

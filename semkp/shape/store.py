@@ -47,7 +47,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
-                                  build_sigma=build_sigma)
+                                  build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", False)))
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
@@ -57,8 +57,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2, build_sigma {model.build_sigma:g}; validation RMSE {report['val_rmse_cm']}, by "
-            f"shape_refine {report['val_rmse_cm_by_shape_refine']}; floor {model.floor:.4f}; "
+            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m, build_sigma {model.build_sigma:g}; "
+            f"validation RMSE {report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}, "
+            f"by heat_fit {report['val_rmse_cm_by_heat_fit']}; floor {model.floor:.4f}; "
             f"written to {predictor.path}")
 
 
