@@ -18,11 +18,18 @@ multilateration: it finds a keypoint between points, and inside a hole where its
 cameras are missing, from the points around the hole, which the heat-weighted mean
 of `refined` (a mean of points, on the cloud) cannot.
 
-rho is the soft-L1 loss of scale `robust_scale` (m), so a few points whose heat is off
-do not pull the fit; it is minimised by iteratively reweighted Gauss-Newton (Levenberg
-damping) for the 4 unknowns (x, s) of every scan and keypoint at once. A fit that has
-fewer than MIN_POINTS points, a scale that is not positive, or that lands farther than
-`radius` from its start keeps the start.
+x moves only in the tangent plane at its start (the selected points' weighted
+principal plane): a heat on a surface says where along the surface the keypoint is,
+hardly how far off it, and a fit free in 3-D drifts along the normal. rho is the
+soft-L1 loss of scale `robust_scale` (m), so a few points whose heat is off do not pull
+the fit. It is minimised by Levenberg-Marquardt on the reweighted residuals (a step is
+kept only where it lowers the loss) for the 3 unknowns (x in the plane, s) of every
+scan and keypoint at once. A fit that has fewer than MIN_POINTS points, a scale that is
+not positive, or that lands farther than `radius` from its start keeps the start.
+
+What it cannot do: in a hole the hottest remaining point (on the rim) is taken as the
+peak, so the rim reads as distance 0; the fit is exact for a hole centred on the
+keypoint and pulled towards the nearer rim otherwise.
 
 Measured on validation scans only (experiments/heat_fit/): see docs/shape.md.
 """
@@ -42,8 +49,8 @@ MIN_RELATIVE = 0.2
 ROBUST_SCALE = 0.02
 #: Fewer points than this in a fit: keep the start (4 unknowns need a margin).
 MIN_POINTS = 8
-#: Gauss-Newton iterations (the step is below 0.1 mm after ~6 on validation scans).
-ITERATIONS = 12
+#: Levenberg-Marquardt iterations.
+ITERATIONS = 20
 #: Levenberg damping, relative to the normal matrix's diagonal.
 DAMPING = 1e-3
 #: Heat ratios below this count as this (r stays finite).
@@ -92,25 +99,53 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))                   # (B, m, K)
     vf = valid.double()
     count = vf.sum(-1)                                                      # (B, m)
+    # x moves in the selected points' weighted principal plane (the surface's tangent
+    # plane at the keypoint) only: a heat on a surface barely says how far off the surface
+    # the keypoint is, and a fit free in 3-D drifts along the normal (on two models'
+    # validation scans the plane fit had 0.1-0.2 cm lower RMSE: experiments/heat_fit/)
+    w0 = vf * top
+    c = (w0.unsqueeze(-1) * q).sum(-2) / w0.sum(-1, keepdim=True).clamp_min(1e-12)
+    dq = (q - c.unsqueeze(-2)) * w0.unsqueeze(-1).sqrt()
+    _, vec = torch.linalg.eigh(dq.transpose(-1, -2) @ dq + 1e-12 * torch.eye(3, dtype=h.dtype))
+    U = vec[..., 1:]                                                        # (B, m, 3, 2)
+    c2 = float(robust_scale) ** 2
+
+    def residual(x, s):
+        diff = x.unsqueeze(2) - q                                           # (B, m, K, 3)
+        dist = diff.norm(dim=-1).clamp_min(1e-9)
+        e = dist - s.unsqueeze(-1) * r                                      # (B, m, K)
+        cost = (vf * 2.0 * c2 * (torch.sqrt(1.0 + e * e / c2) - 1.0)).sum(-1)
+        return diff, dist, e, cost
+
     # start: x at the start, s by least squares given x
     x = x0.clone()
     dist = (q - x.unsqueeze(2)).norm(dim=-1)
     s = (vf * dist * r).sum(-1) / (vf * r * r).sum(-1).clamp_min(1e-12)
-    c2 = float(robust_scale) ** 2
-    eye = torch.eye(4, dtype=h.dtype)
+    diff, dist, e, cost = residual(x, s)
+    lam = torch.full_like(cost, DAMPING)
+    k_dir = U.shape[-1]
+    eye = torch.eye(k_dir + 1, dtype=h.dtype)
     for _ in range(ITERATIONS):
-        diff = x.unsqueeze(2) - q                                           # (B, m, K, 3)
-        dist = diff.norm(dim=-1).clamp_min(1e-9)
-        e = dist - s.unsqueeze(-1) * r                                      # (B, m, K)
-        w = vf / torch.sqrt(1.0 + e * e / c2)                               # soft-L1 IRLS
-        J = torch.cat([diff / dist.unsqueeze(-1), -r.unsqueeze(-1)], -1)    # (B, m, K, 4)
+        # Levenberg-Marquardt on the soft-L1 loss by reweighting: a step is taken where
+        # it lowers the cost (the damping then halves), else refused (the damping x10)
+        w = vf / torch.sqrt(1.0 + e * e / c2)
+        J = torch.cat([((diff / dist.unsqueeze(-1)).unsqueeze(-2) @ U.unsqueeze(2)).squeeze(-2),
+                       -r.unsqueeze(-1)], -1)                               # (B, m, K, k+1)
         Jw = J * w.unsqueeze(-1)
-        A = Jw.transpose(-1, -2) @ J                                        # (B, m, 4, 4)
-        g = (Jw * e.unsqueeze(-1)).sum(-2)                                  # (B, m, 4)
-        A = A + DAMPING * torch.diag_embed(torch.diagonal(A, dim1=-2, dim2=-1)) + 1e-12 * eye
+        A = Jw.transpose(-1, -2) @ J
+        g = (Jw * e.unsqueeze(-1)).sum(-2)
+        A = A + lam[..., None, None] * torch.diag_embed(torch.diagonal(A, dim1=-2, dim2=-1)) + 1e-12 * eye
         step = torch.linalg.solve(A, -g.unsqueeze(-1)).squeeze(-1)
-        x = x + step[..., :3]
-        s = s + step[..., 3]
+        x_new = x + (U @ step[..., :k_dir].unsqueeze(-1)).squeeze(-1)
+        s_new = s + step[..., k_dir]
+        d_new, dist_new, e_new, cost_new = residual(x_new, s_new)
+        better = cost_new < cost
+        b3 = better.unsqueeze(-1)
+        x, s = torch.where(b3, x_new, x), torch.where(better, s_new, s)
+        diff = torch.where(b3.unsqueeze(-1), d_new, diff)
+        dist, e = torch.where(b3, dist_new, dist), torch.where(b3, e_new, e)
+        cost = torch.where(better, cost_new, cost)
+        lam = torch.where(better, lam * 0.5, lam * 10.0).clamp(1e-9, 1e9)
     ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
     out = torch.where(ok.unsqueeze(-1), x, x0)
     return out.to(dtype=start.dtype, device=start.device)
