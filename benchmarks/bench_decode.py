@@ -10,7 +10,9 @@ mode suppression, refinement; then the branch-and-bound search) is timed, on one
 Times: median and max over scans of the min wall time of --repeat runs, and the number
 of configurations the search scored; the last column times the joint refinement
 (ShapeModel.map_refine at tau 1e-3 m^2) on its own, which `decode_scan` adds when the
-checkpoint's shape_refine is on.
+checkpoint's shape_refine is on, and the heat fit of the searched keypoints
+(semkp.inference.heat_fit, at the checkpoint's heat_fit radius, 0.2 m where it is off),
+which it adds when heat_fit is on; "decode" includes both as the checkpoint stores them.
 
     python benchmarks/bench_decode.py [--ckpt pretrained] [--scans 20] [--repeat 5]
 """
@@ -50,7 +52,7 @@ def main() -> int:
     from semkp.data import find_scans
     from semkp.inference import load_model
     from semkp.shape import decode_scan
-    from semkp.shape.decode import find_candidates, search
+    from semkp.shape.decode import find_candidates, fit_searched, search
     from semkp.synthetic import ensure_synthetic
     from semkp.synthetic.config import load_preset
 
@@ -62,7 +64,7 @@ def main() -> int:
     files = find_scans(root / "test" / io.PREPROCESSED)[: a.scans]
     rows = []
     for case in ("model heat", "every keypoint with a hotter look-alike 30 cm away"):
-        t_all, t_cand, t_search, t_refine, n_eval, n_pts = [], [], [], [], [], []
+        t_all, t_cand, t_search, t_refine, t_fit, n_eval, n_pts = [], [], [], [], [], [], []
         for f in files:
             pts = torch.from_numpy(io.read_npz(f).points.astype(np.float32))
             with torch.inference_mode():
@@ -79,15 +81,18 @@ def main() -> int:
             t_search.append(min_wall(lambda: search(c, p.decoder.model, s), a.repeat))
             found = search(c, p.decoder.model, s)
             t_refine.append(min_wall(lambda: p.decoder.model.map_refine(found.keypoints, 1e-3), a.repeat))
+            radius = s.heat_fit or 0.2
+            t_fit.append(min_wall(lambda: fit_searched(h, pts, found.keypoints, found.placed, radius), a.repeat))
             n_eval.append(found.evaluated)
             n_pts.append(len(pts))
         ms = lambda v: 1e3 * float(v)
         rows.append([case, f"{int(np.median(n_pts))}", ms(np.median(t_all)), ms(np.max(t_all)),
                      ms(np.median(t_cand)), ms(np.median(t_search)), int(np.median(n_eval)),
-                     int(np.max(n_eval)), ms(np.median(t_refine))])
+                     int(np.max(n_eval)), ms(np.median(t_refine)), ms(np.median(t_fit))])
     print(f"{machine()}; torch threads 1; {len(files)} scans of {root.name}/test; ckpt {a.ckpt}\n")
     print(table(["case", "points", "decode median ms", "decode max ms", "candidates ms",
-                 "search ms", "configurations median", "max", "joint refinement ms"], rows))
+                 "search ms", "configurations median", "max", "joint refinement ms",
+                 "heat fit ms"], rows))
     return 0
 
 

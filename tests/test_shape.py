@@ -327,8 +327,27 @@ def test_choose_settings_takes_the_weakest_setting_as_good_as_the_best():
     assert settings.shape_refine == min(t for t, r in by_tau.items() if r <= min(by_tau.values()) * 1.01)
     assert report["shape_refine"] == settings.shape_refine
     fixed, off, _ = choose_settings(herd(), PERM, scans, floor=0.03, weights=(1.0,), missing_heats=(0.01,),
-                                    shape_refines=(0.0,))
-    assert fixed.floor == 0.03 and off.shape_refine == 0.0
+                                    shape_refines=(0.0,), heat_fits=(0.0,))
+    assert fixed.floor == 0.03 and off.shape_refine == 0.0 and off.heat_fit == 0.0
+
+
+def test_choose_settings_takes_the_smallest_heat_fit_radius_as_good_as_the_best():
+    """tau first, on the searched keypoints as they are; then at it the smallest heat fit
+    radius within 1 % of the best."""
+    scans = [cloud_with_heat(decoy_heat=0.0, seed=s)[:2] + (COW,) for s in range(3)]
+    grid = (0.0, 0.1, 0.2)
+    _, settings, report = choose_settings(herd(), PERM, scans, weights=(0.1,), missing_heats=(0.05,),
+                                          shape_refines=(0.0, 1e-3), heat_fits=grid)
+    _, no_fit, no_fit_report = choose_settings(herd(), PERM, scans, weights=(0.1,), missing_heats=(0.05,),
+                                               shape_refines=(0.0, 1e-3), heat_fits=(0.0,))
+    assert settings.shape_refine == no_fit.shape_refine  # the fit does not move tau
+    assert report["val_rmse_cm_by_shape_refine"] == no_fit_report["val_rmse_cm_by_shape_refine"]
+    by_r = {float(k): v for k, v in report["val_rmse_cm_by_heat_fit"].items()}
+    assert set(by_r) == set(grid)
+    assert by_r[0.0] == pytest.approx(report["val_rmse_cm_by_shape_refine"][f"{settings.shape_refine:g}"])
+    assert settings.heat_fit == report["heat_fit"] == min(r for r, v in by_r.items()
+                                                          if v <= min(by_r.values()) * 1.01)
+    assert no_fit.heat_fit == 0.0
 
 
 def test_decoder_meta_round_trip_and_method_resolution(model):
@@ -424,7 +443,7 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     r = subprocess.run(base + [f"ckpt={ck}", "build_sigma=0.7"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "build_sigma = 0.7: expected a number in [0, 0.5)" in r.stderr
-    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "build_sigma=0.05"],
+    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "shape decoder: fitted on" in r.stdout
@@ -437,6 +456,10 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     by_tau = meta["shape_decoder_fit"]["val_rmse_cm_by_shape_refine"]
     assert len(by_tau) == len(SHAPE_REFINE_GRID)
     assert meta["shape_decoder"]["settings"]["shape_refine"] == meta["shape_decoder_fit"]["shape_refine"]
+    # fit=true: the heat fit's radius with it
+    from semkp.shape.fit import HEAT_FIT_GRID
+    assert len(meta["shape_decoder_fit"]["val_rmse_cm_by_heat_fit"]) == len(HEAT_FIT_GRID)
+    assert meta["shape_decoder"]["settings"]["heat_fit"] == meta["shape_decoder_fit"]["heat_fit"]
     r = subprocess.run(base + ["ckpt=pretrained"], capture_output=True, text=True)
     assert r.returncode == 1 and "bundle=true" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run(base + [f"ckpt={tmp_path / 'none.ckpt'}"], capture_output=True, text=True)

@@ -49,12 +49,10 @@ MISSING_HEATS = (1e-4, 1e-3, 1e-2, 0.05)
 #: BUILD_SIGMA: alone (eighth) it pulled builds unlike the herd towards it.
 SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 #: Radii (m) of the heat fit (DecoderSettings.heat_fit) tried on validation unless switched
-#: off (`model.shape_fit=false` in training, `fit=false` for python -m semkp.shape),
-#: jointly with the joint refinement's variance (the fit makes the searched keypoints
-#: surer, so the refinement they want changes): the smallest radius whose best validation
-#: RMSE is within TOLERANCE of the best, then at it the smallest variance within
-#: TOLERANCE. 0 is off. On two models' validation scans 0.2-0.25 m did best, 0.1 gained
-#: a third of that (experiments/heat_fit/).
+#: off (`model.shape_fit=false` in training, `fit=false` for python -m semkp.shape), at
+#: the joint refinement's variance chosen before it: the smallest radius within TOLERANCE
+#: of the best validation RMSE. 0 is off. On two models' validation scans 0.15-0.25 m
+#: did best, 0.1 gained two thirds of that (experiments/heat_fit/).
 HEAT_FIT_GRID = (0.0, 0.1, 0.15, 0.2, 0.25, 0.3)
 #: The shape model's build widening by default (ShapeModel.fit's build_sigma): the sd of
 #: the per-axis scale the network is trained to expect (aug=all's scale.sigma), so the
@@ -115,11 +113,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     network's usual error costs no more than the herd's spread says), clipped to
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
-    cheapest placement that stays within it; at those, the heat fit's radius and the
-    joint refinement's `shape_refine` together (every pair of `heat_fits` and
-    `shape_refines` scored): the smallest radius whose best RMSE is within `tolerance` of
-    the best of all, and at it the smallest `shape_refine` within `tolerance` of that
-    radius' best. `build_sigma` widens the shape model's covariance by a
+    cheapest placement that stays within it; at those, the smallest `shape_refine`
+    within `tolerance` of its best; at that, the smallest of `heat_fits` (the heat fit's
+    radius) within `tolerance` of its best. `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
@@ -152,27 +148,29 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     w_min = min(w for w, _ in ok)
     chosen = (w_min, max(mh for w, mh in ok if w == w_min))
     settings = replace(base, weight=chosen[0], missing_heat=chosen[1])
-    # the heat fit and the joint refinement move the chosen setting's searched keypoints
-    # only: scored per (radius, tau) on them, as decode_scan applies them
-    by_pair = {}
+    # the joint refinement's variance first, on the searched keypoints as they are (a
+    # keypoint whose heat is wrong needs the pull of the others that this tau gives; the
+    # fit makes the right ones surer, and a tau chosen after it on clean scans is too
+    # small for the wrong ones: a lost lower row's leg tops +2.3-2.6 cm on KPConv's test
+    # faults, the tenth pre-registered test); then the heat fit's radius at that tau
+    searched_X = np.stack([d.keypoints for d in searched[chosen]])
+    by_tau = {float(t): rmse_cm(model.map_refine(searched_X, float(t)), truth) for t in shape_refines}
+    best_tau = min(by_tau.values())
+    tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
+    by_radius = {}
     for radius in heat_fits:
         X = np.stack([fit_searched(h, p, d.keypoints, d.placed, float(radius)) if radius > 0
                       else d.keypoints for (h, p), d in zip(clouds, searched[chosen])])
-        for t in shape_refines:
-            by_pair[(float(radius), float(t))] = rmse_cm(model.map_refine(X, float(t)), truth)
-    best_all = min(by_pair.values())
-    best_at = {r: min(v for (rr, _), v in by_pair.items() if rr == r) for r, _ in by_pair}
-    radius = min(r for r, v in best_at.items() if v <= best_all * (1.0 + tolerance))
-    by_tau = {t: v for (r, t), v in by_pair.items() if r == radius}
-    best_tau = min(by_tau.values())
-    tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
+        by_radius[float(radius)] = rmse_cm(model.map_refine(X, tau), truth)
+    best_radius = min(by_radius.values())
+    radius = min(r for r, v in by_radius.items() if v <= best_radius * (1.0 + tolerance))
     settings = replace(settings, shape_refine=tau, heat_fit=radius)
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
               "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
               "shape_refine": tau, "build_sigma": model.build_sigma,
-              "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in best_at.items()},
+              "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in by_radius.items()},
               "heat_fit": radius,
               "n_fit": model.n_fit}
     return model, settings, report
