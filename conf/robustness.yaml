@@ -29,6 +29,7 @@ device: cpu             # cpu | cuda | cuda:N | auto
 min_points: null        # as predict
 mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 shape_refine: null       # m^2, the shape decoder's joint refinement (e.g. 0.001); null: each checkpoint's (docs/shape.md)
+heat_fit: null           # m, the shape decoder's heat fit radius (0: off); null: each checkpoint's (docs/shape.md)
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 pck_cm: [2, 5, 10]

@@ -316,7 +316,9 @@ def test_bad_input_is_one_line_and_writes_nothing(tiny, tmp_path, capsys):
              ("faults=[bump]", "error: faults: unknown fault 'bump'"),
              ("input=" + str(tmp_path / "nowhere"), f"error: {tmp_path / 'nowhere'}: data folder not found"),
              ("mode=fix", "error: mode=fix: expected evaluate or calibrate"),
-             ("shape_refine=-1", "error: shape decoder: shape_refine = -1.0, expected >= 0")]
+             ("shape_refine=-1", "error: shape decoder: shape_refine = -1.0, expected >= 0"),
+             ("heat_fit=-1", "error: shape decoder: heat_fit = -1.0, expected >= 0 metres"),
+             ("heat_fit=wide", "error: heat_fit=wide: expected a radius in metres")]
     for override, line in cases:
         over = [override] if override.startswith("ckpt=") else [f"ckpt={tiny['ckpt']}", override]
         assert main(_cfg(tiny, *over, f"out={out}")) == 1

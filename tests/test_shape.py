@@ -414,6 +414,7 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     assert len(fit["val_rmse_cm_by_shape_refine"]) == len(SHAPE_REFINE_GRID)
     assert fit["build_sigma"] == BUILD_SIGMA and p.decoder.model.build_sigma == BUILD_SIGMA
     assert info["shape_refine_m2"] == fit["shape_refine"] == p.decoder.settings.shape_refine
+    assert info["heat_fit_m"] == fit["heat_fit"] == p.decoder.settings.heat_fit
     # shape_refine= over the stored value: the same heat, the keypoints moved together
     other_tau = 0.005 if fit["shape_refine"] < 0.005 else 0.001
     refined_out = tmp_path / "refine"

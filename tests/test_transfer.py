@@ -118,6 +118,15 @@ def test_the_benchmark_on_the_tiny_preset(tiny_ckpt, tmp_path):
     assert f"decoded with shape_refine {tau:g} m^2" in (tmp_path / "refine/transfer.md").read_text()
     assert (refined_run["scores"]["tiny"][REFERENCE]["refined"] == per[REFERENCE]["refined"])
     assert refined_run["scores"]["tiny"][REFERENCE]["shape"]["rmse_cm"] != per[REFERENCE]["shape"]["rmse_cm"]
+    # heat_fit= likewise: its own key (absent when off), said in the report
+    stored_fit = load_model(tiny_ckpt["ckpt"]).decoder.settings.heat_fit
+    assert json.loads(stored).get("heat_fit", 0.0) == stored_fit
+    radius = 0.0 if stored_fit else 0.2
+    fit_run = run([str(tiny_ckpt["ckpt"])], ["tiny"], "hip_height_up", n=2, preset="tiny",
+                  out=tmp_path / "fit", cache_dir=tiny_ckpt["cache"], log=lambda s: None, heat_fit=radius)
+    assert json.loads(str(np.load(tmp_path / "fit/raw/tiny.npz")["__key__"])).get("heat_fit", 0.0) == radius
+    assert fit_run["checkpoints"][0]["heat_fit_m"] == radius
+    assert f"decoded with heat_fit {radius:g} m" in (tmp_path / "fit/transfer.md").read_text()
     # the decoder against refined, paired over the same scans, in the json and the report
     vs = per["far_side"]["shape"]["vs_refined"]
     assert vs["low_cm"] <= vs["diff_cm"] <= vs["high_cm"]

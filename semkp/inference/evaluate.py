@@ -314,7 +314,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
     result = {
         "checkpoint": str(predictor.path), "title": title, "n_scans": len(rows),
         "failed": failed, "method": method, "radius_m": float(radius),
-        "shape_refine_m2": predictor.shape_refine,
+        "shape_refine_m2": predictor.shape_refine, "heat_fit_m": predictor.heat_fit,
         "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
         "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
         "scan_flags": scan_flags(per_scan_rmse, conf, plaus, shape_d2=d2),
@@ -377,6 +377,7 @@ def evaluate(cfg) -> dict:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"), mirror=bool(cfg.get("mirror", True)))
     predictor.set_shape_refine(cfg.get("shape_refine"))
+    predictor.set_heat_fit(cfg.get("heat_fit"))
     print(model_line(predictor), file=sys.stderr)
     low = parse_low_confidence(cfg.get("low_confidence"))
     if cfg.get("input") not in (None, ""):

@@ -149,9 +149,9 @@ class ScanPrediction:
 
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
                     threshold: float, ckpt: Path | None, threshold_source: str = "given",
-                    shape_refine: float | None = None) -> dict:
-    """One scan's JSON. `shape_refine` (m^2): the shape decoder's joint refinement, written
-    when the keypoints are the decoder's."""
+                    shape_refine: float | None = None, heat_fit: float | None = None) -> dict:
+    """One scan's JSON. `shape_refine` (m^2): the shape decoder's joint refinement, and
+    `heat_fit` (m): its heat fit's radius, written when the keypoints are the decoder's."""
     kps = []
     for j, name in enumerate(schema.names):
         c = float(p.confidence[j])
@@ -168,6 +168,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "n_points_written": int(p.points.shape[0]),
             "method": p.method, "radius_m": float(radius) if p.method in ("refined", "shape") else None,
             "shape_refine_m2": float(shape_refine) if p.method == "shape" and shape_refine is not None else None,
+            "heat_fit_m": float(heat_fit) if p.method == "shape" and heat_fit is not None else None,
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
             "low_confidence_threshold": float(threshold),
@@ -269,7 +270,7 @@ def default_out_dir(inp: Path) -> Path:
 
 #: conf/predict.yaml's keys that are options of predict_path (the others name the inputs).
 OPTIONS = ("device", "method", "radius", "low_confidence", "seed", "min_points", "png",
-           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror", "shape_refine")
+           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror", "shape_refine", "heat_fit")
 
 
 def predict_options(**given) -> dict:
@@ -287,7 +288,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                  log=print, **options) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
     `options`: any of OPTIONS (device, method, radius, low_confidence, seed, min_points,
-    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror, shape_refine); the others take
+    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror, shape_refine, heat_fit); the others take
     conf/predict.yaml's values. low_confidence None: the checkpoint's calibrated
     threshold, else 0.6. Raises SemkpError when nothing can run (checkpoint, input path,
     options)."""
@@ -309,6 +310,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points, mirror=bool(o["mirror"]))
     predictor.set_shape_refine(o["shape_refine"])
+    predictor.set_heat_fit(o["heat_fit"])
     log(model_line(predictor))
     predictor.method_of(method)  # method=shape without a shape model: one line, before any scan
     threshold, source = low_confidence_of(predictor.meta, low_confidence)
@@ -322,7 +324,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                              full_cloud=full_cloud, tta=int(tta), tta_fraction=float(tta_fraction),
                              tta_mirror=tta_mirror)
             info = prediction_json(p, predictor.schema, method, radius, threshold,
-                                   predictor.path, source, predictor.shape_refine)
+                                   predictor.path, source, predictor.shape_refine, predictor.heat_fit)
             write_prediction(out_dir, p, predictor.schema, info, png)
         except SemkpError as e:
             summary.failed.append((str(e.path or f), str(e)))

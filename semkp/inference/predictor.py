@@ -164,23 +164,36 @@ class Predictor:
         """The joint refinement's variance (m^2) the decoder runs with; None without one."""
         return self.decoder.settings.shape_refine if self.decoder is not None else None
 
+    @property
+    def heat_fit(self) -> float | None:
+        """The heat fit's radius (m, 0: off) the decoder runs with; None without one."""
+        return self.decoder.settings.heat_fit if self.decoder is not None else None
+
     def set_shape_refine(self, value) -> None:
         """A command's `shape_refine=` (m^2, the shape decoder's joint refinement,
         semkp.shape.DecoderSettings) over the checkpoint's stored value; None keeps it.
         SemkpError (naming the checkpoint) without a shape decoder or for a negative value."""
+        self._set_decoder_setting("shape_refine", value, "a variance in m^2 (>= 0)")
+
+    def set_heat_fit(self, value) -> None:
+        """A command's `heat_fit=` (m, the shape decoder's heat fit radius, 0: off) over
+        the checkpoint's stored value; None keeps it. SemkpError as set_shape_refine."""
+        self._set_decoder_setting("heat_fit", value, "a radius in metres (>= 0; 0: off)")
+
+    def _set_decoder_setting(self, name: str, value, expected: str) -> None:
         if value in (None, "", "null"):
             return
         from dataclasses import replace
         from semkp.shape import ShapeDecoder
         if self.decoder is None:
-            raise SemkpError(f"shape_refine={value}: the checkpoint has no shape decoder "
+            raise SemkpError(f"{name}={value}: the checkpoint has no shape decoder "
                              "(python -m semkp.shape fits one)", self.path)
         try:
-            tau = float(value)
+            number = float(value)
         except (TypeError, ValueError):
-            raise SemkpError(f"shape_refine={value}: expected a variance in m^2 (>= 0)") from None
+            raise SemkpError(f"{name}={value}: expected {expected}") from None
         self.decoder = ShapeDecoder(self.decoder.model,
-                                    replace(self.decoder.settings, shape_refine=tau).check())
+                                    replace(self.decoder.settings, **{name: number}).check())
 
     def method_of(self, method: str) -> str:
         """A `method=` value -> the extraction used (`auto`: shape if this checkpoint

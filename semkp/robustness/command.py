@@ -85,6 +85,7 @@ def _predictors(cfg) -> list[Predictor]:
              for c in _checkpoints(cfg)]
     for p in preds:  # the shape decoder's joint refinement over each checkpoint's own
         p.set_shape_refine(cfg.get("shape_refine"))
+        p.set_heat_fit(cfg.get("heat_fit"))
     names = {p.schema.names for p in preds}
     if len(names) > 1:
         raise SemkpError("the checkpoints have different keypoint schemas; compare them "

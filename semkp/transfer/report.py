@@ -105,17 +105,22 @@ def paired_section(res: dict) -> list[str]:
 def _refine_line(ck: dict) -> str:
     """The joint refinement the decoder ran with, where it differs from the fit's (a
     command's shape_refine=) or the fit does not say."""
+    out = ""
     used = ck.get("shape_refine_m2")
     fitted = (ck.get("shape_decoder_fit") or {}).get("shape_refine")
-    if not used or used == fitted:
-        return ""
-    return f"; decoded with shape_refine {used:g} m^2 (shape_refine=)"
+    if used and used != fitted:
+        out += f"; decoded with shape_refine {used:g} m^2 (shape_refine=)"
+    radius = ck.get("heat_fit_m")
+    if radius is not None and radius != ((ck.get("shape_decoder_fit") or {}).get("heat_fit") or 0.0):
+        out += f"; decoded with heat_fit {radius:g} m (heat_fit=)"
+    return out
 
 
 def _fit_line(fit) -> str:
     if not fit:
         return ""
     refine = f", shape_refine {fit['shape_refine']:g} m^2" if fit.get("shape_refine") else ""
+    refine += f", heat_fit {fit['heat_fit']:g} m" if fit.get("heat_fit") else ""
     return (f" (weight {fit.get('weight')}, missing heat {_f(fit.get('missing_heat'), 3)}{refine}, "
             f"chosen on {fit.get('n_val_scans')} validation scans)")
 

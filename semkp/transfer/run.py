@@ -3,7 +3,7 @@ training data), score every checkpoint on it with every keypoint extraction it h
 
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
-        [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true] [shape_refine=0.001]
+        [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true] [shape_refine=0.001] [heat_fit=0]
     python -m semkp.transfer report=DIR      # re-render DIR's report from its raw/ alone
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
@@ -11,7 +11,8 @@ Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/trans
 keypoint errors, confidences and plausibilities, to re-analyse without rerunning). Each
 checkpoint's scores are kept in OUT/raw, so a rerun with one more checkpoint scores
 only that one. `shape_refine=` (m^2) decodes every checkpoint with the shape decoder's
-joint refinement at that variance over its stored one (docs/shape.md).
+joint refinement at that variance over its stored one, `heat_fit=` (m) with its heat fit
+at that radius (0: off; docs/shape.md).
 """
 from __future__ import annotations
 
@@ -118,6 +119,9 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
     refine = getattr(predictor, "shape_refine", None)
     if refine:  # absent when off, likewise (a command's shape_refine= decodes otherwise)
         key["shape_refine"] = float(refine)
+    fit = getattr(predictor, "heat_fit", None)
+    if fit:  # absent when off, likewise
+        key["heat_fit"] = float(fit)
     return json.dumps(key, sort_keys=True)
 
 
@@ -165,12 +169,12 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
         cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
         log: Callable = print, randomized: str = "randomized", mirror: bool = True,
-        shape_refine: float | None = None) -> dict:
+        shape_refine: float | None = None, heat_fit: float | None = None) -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
     module docstring and return transfer.json's dict. `mirror`: heats averaged with the
     mirrored scan's (semkp.models.mirror; False: the single pass). `shape_refine`: the
     shape decoder's joint refinement (m^2) over each checkpoint's stored value; None
-    keeps it (Predictor.set_shape_refine)."""
+    keeps it (Predictor.set_shape_refine); `heat_fit` (m) likewise, for its heat fit."""
     from semkp.inference import load_model
     from semkp.transfer.report import write_report
     if not ckpts:
@@ -195,6 +199,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     for ckpt, label in zip(ckpts, labels):
         predictor = load_model(ckpt, device, mirror=mirror)
         predictor.set_shape_refine(shape_refine)
+        predictor.set_heat_fit(heat_fit)
         raw_path = out / "raw" / f"{label}.npz"
         key = raw_key(predictor, {f.name: folders[f.name] for f in chosen})
         raw = _load_raw(raw_path, chosen, key)
@@ -208,7 +213,8 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
                                        "backbone": predictor.meta["backbone"].get("_target_"),
                                        "has_shape_model": predictor.decoder is not None,
                                        "shape_decoder_fit": predictor.meta.get("shape_decoder_fit"),
-                                       "shape_refine_m2": predictor.shape_refine})
+                                       "shape_refine_m2": predictor.shape_refine,
+                                       "heat_fit_m": predictor.heat_fit})
         results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
     add_pooled(results, raw_all, chosen)
@@ -319,7 +325,7 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
     known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
-             "randomized", "mirror", "report", "shape_refine"}
+             "randomized", "mirror", "report", "shape_refine", "heat_fit"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -356,7 +362,8 @@ def main(argv: Sequence[str]) -> int:
                   o.get("preset", "default"), o.get("out", "experiments/transfer"),
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
                   o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"),
-                  mirror=_bool(o.get("mirror", "true"), "mirror"), shape_refine=o.get("shape_refine"))
+                  mirror=_bool(o.get("mirror", "true"), "mirror"), shape_refine=o.get("shape_refine"),
+                  heat_fit=o.get("heat_fit"))
     except SemkpError as e:
         err(f"error: {e}")
         return 1
