@@ -11,7 +11,7 @@ Times: median and max over scans of the min wall time of --repeat runs, and the 
 of configurations the search scored; the last column times the joint refinement
 (ShapeModel.map_refine at tau 1e-3 m^2) on its own, which `decode_scan` adds when the
 checkpoint's shape_refine is on, and the heat fit of the searched keypoints
-(semkp.inference.heat_fit, at the checkpoint's heat_fit radius, 0.2 m where it is off),
+(semkp.shape.heat_fit, at the checkpoint's heat_fit radius, 0.2 m where it is off),
 which it adds when heat_fit is on; "decode" includes both as the checkpoint stores them.
 
     python benchmarks/bench_decode.py [--ckpt pretrained] [--scans 20] [--repeat 5]

@@ -19,7 +19,7 @@ floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6
 mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.models.mirror)
 build_sigma: 0.1    # the shape model's covariance widened by a per-axis scale of this sd (aug=all's scale.sigma); 0: the herd's own
 refine: true        # also choose the joint refinement's variance (shape_refine, m^2) on validation; false: none (docs/shape.md)
-fit: false          # also choose the heat fit's radius (heat_fit, m) on validation, with the refinement's variance; false: none (docs/shape.md)
+fit: true           # also choose the heat fit's radius (heat_fit, m) on validation, with the refinement's variance; false: none (docs/shape.md)
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
 

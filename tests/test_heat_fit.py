@@ -1,4 +1,4 @@
-"""semkp.inference.heat_fit: a keypoint read off the shape of its heat, on analytic clouds
+"""semkp.shape.heat_fit: a keypoint read off the shape of its heat, on analytic clouds
 (a sphere's cap with the heat an exact RBF of the straight distance), in a hole where no
 mean of points can reach it, the fallbacks, bad knobs, and the shape decoder's use of it."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from semkp.errors import SemkpError
-from semkp.inference.heat_fit import MIN_POINTS, fit_keypoints
+from semkp.shape.heat_fit import MIN_POINTS, fit_keypoints
 from semkp.inference.keypoints import refined_keypoints
 from semkp.shape import DecoderSettings, ShapeModel, decode_scan
 from semkp.scan import CATTLE

@@ -9,6 +9,6 @@ refine_radius: 0.03          # metres: test/refined/* uses semkp.inference.keypo
 test_mirror: true           # test/* (and the shape decoder's fit) on heats averaged with the mirrored scan's, as inference decodes them (semkp.models.mirror)
 shape_decoder: true         # fit the keypoint shape model when testing (semkp.shape): test/shape/*, stored in the checkpoints
 shape_refine: true          # ... and choose its joint refinement's variance on validation too (false: none; docs/shape.md)
-shape_fit: false            # ... and the heat fit's radius, jointly with that variance (false: none; docs/shape.md)
+shape_fit: true             # ... and the heat fit's radius at that variance (false: none; docs/shape.md)
 shape_build_sigma: 0.1      # ... its covariance widened by a per-axis scale of this sd, aug=all's scale.sigma (0: the herd's own; docs/shape.md)
 scheduler_interval: epoch   # the LR schedule steps per epoch (optim T_max: epochs) or per step (T_max: steps)

@@ -2,7 +2,7 @@ import sys, pickle, numpy as np, torch, time, importlib.util
 from dataclasses import replace
 from semkp.inference import load_model
 from semkp.shape.decode import find_candidates, search
-import semkp.inference.heat_fit as new
+import semkp.shape.heat_fit as new
 spec = importlib.util.spec_from_file_location("old_fit", "/work/wt8/semkp/inference/heat_fit.py"); old = importlib.util.module_from_spec(spec); spec.loader.exec_module(old)
 torch.set_num_threads(1)
 ck, cache = sys.argv[1], sys.argv[2]

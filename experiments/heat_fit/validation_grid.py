@@ -1,7 +1,7 @@
 import sys, pickle, numpy as np, torch, time
 from dataclasses import replace
 from semkp.inference import load_model
-from semkp.inference.heat_fit import fit_keypoints
+from semkp.shape.heat_fit import fit_keypoints
 from semkp.shape.decode import find_candidates, search
 torch.set_num_threads(1)
 ck, cache = sys.argv[1], sys.argv[2]

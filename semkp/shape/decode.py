@@ -30,7 +30,7 @@
    the search chooses which hot place each keypoint is, this says where in it. tau is
    chosen on the validation split (semkp.shape.fit); 0 leaves the search's keypoints.
    Before it (`heat_fit` = radius > 0), each searched keypoint is fitted to the shape of
-   its heat within that radius (semkp.inference.heat_fit: every nearby point's heat says
+   its heat within that radius (semkp.shape.heat_fit: every nearby point's heat says
    how far it is from the keypoint), which places it between points, or in a hole, where
    the heat-weighted mean of the refinement cannot. Radius chosen on validation too.
 """
@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.inference.heat_fit import fit_keypoints
+from semkp.shape.heat_fit import fit_keypoints
 from semkp.shape.model import ShapeModel
 
 #: Bumped whenever a change makes the decoder return other keypoints for the same heat
@@ -76,7 +76,7 @@ class DecoderSettings:
     shape_refine: float = 0.0      # m^2: the searched keypoints' error variance in the
                                    # joint MAP refinement (0: none; ShapeModel.map_refine)
     heat_fit: float = 0.0          # m: radius of the heat fit of each searched keypoint
-                                   # (0: none; semkp.inference.heat_fit), before the
+                                   # (0: none; semkp.shape.heat_fit), before the
                                    # joint refinement
 
     def check(self) -> "DecoderSettings":
@@ -321,7 +321,7 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
                  placed: np.ndarray, radius: float) -> np.ndarray:
     """The searched keypoints (m, 3) metres, each fitted to its heat within `radius`
-    (semkp.inference.heat_fit) but a placed one (it has no heat to fit) -> (m, 3)."""
+    (semkp.shape.heat_fit) but a placed one (it has no heat to fit) -> (m, 3)."""
     start = torch.from_numpy(np.asarray(keypoints, np.float64))[None]
     X = fit_keypoints(heat[None], points[None], start, float(radius))[0].numpy()
     return np.where(np.asarray(placed, bool)[:, None], keypoints, X)

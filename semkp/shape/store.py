@@ -47,7 +47,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
-                                  build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", False)))
+                                  build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)))
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
