@@ -1,4 +1,5 @@
-"""Where a keypoint is, read off the shape of its heat around a start (vectorised torch).
+"""Where a keypoint is, read off the shape of its heat around a start (vectorised: torch, the
+iterations in numpy).
 
     heat (B, n, m), points (B, n, 3) metres, start (B, m, 3) metres -> (B, m, 3) metres
 
@@ -24,7 +25,7 @@ hardly how far off it, and a fit free in 3-D drifts along the normal. rho is the
 soft-L1 loss of scale `robust_scale` (m), so a few points whose heat is off do not pull
 the fit. It is minimised by Levenberg-Marquardt on the reweighted residuals (a step is
 kept only where it lowers the loss) for the 3 unknowns (x in the plane, s) of every
-scan and keypoint at once. A fit that has fewer than MIN_POINTS points, a scale that is
+scan and keypoint at once (in numpy: _levenberg_marquardt). A fit that has fewer than MIN_POINTS points, a scale that is
 not positive, or that lands farther than `radius` from its start keeps the start.
 
 What it cannot do: in a hole the hottest remaining point (on the rim) is taken as the
@@ -35,6 +36,7 @@ Measured on validation scans only (experiments/heat_fit/): see docs/shape.md.
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from semkp.errors import SemkpError
@@ -83,10 +85,15 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     h = heat.detach().double()
     p = points.detach().double()
     x0 = start.detach().double()
-    # (B, m, n) squared distances of every point to each start, by differences
-    d2 = (p.unsqueeze(1) - x0.unsqueeze(2)).square().sum(-1)
-    ht = h.transpose(1, 2)                                                  # (B, m, n)
-    near = d2 <= radius * radius
+    # (B, m, n) distances of every point to each start, by differences (cdist's own
+    # kernel: ~5 x faster than broadcast differences, and exact unlike its matmul mode)
+    near = torch.cdist(x0, p, compute_mode="donot_use_mm_for_euclid_dist") <= radius
+    pc, xc = p.transpose(1, 2).contiguous().unbind(1), x0.unbind(-1)       # 3 x (B, n), 3 x (B, m)
+    # only the points near some start go on (a few thousand of 20000): the selection
+    # below is the same, its top-k ~5 x cheaper
+    cols = near.any(1).any(0).nonzero().squeeze(1)
+    near, ht = near[..., cols], h[:, cols].transpose(1, 2)                  # (B, m, n')
+    pc, n = [c[:, cols] for c in pc], int(cols.numel())
     peak = torch.where(near, ht, torch.full_like(ht, -torch.inf)).amax(-1, keepdim=True)
     ratio = ht / peak.clamp_min(1e-12)
     sel = near & (ratio >= min_relative) & (peak > 0)
@@ -95,7 +102,8 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     key = torch.where(sel, ratio, torch.full_like(ratio, -1.0))
     top, rows = torch.topk(key, k, dim=-1)                                  # (B, m, K)
     valid = top >= min_relative
-    q = torch.gather(p.unsqueeze(1).expand(B, m, n, 3), 2, rows.unsqueeze(-1).expand(B, m, k, 3))
+    # each selected point's offset from the start, per coordinate: 3 x (B, m, K)
+    rel = [pc[i].unsqueeze(1).expand(B, m, n).gather(2, rows) - xc[i].unsqueeze(2) for i in range(3)]
     r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))                   # (B, m, K)
     vf = valid.double()
     count = vf.sum(-1)                                                      # (B, m)
@@ -104,48 +112,63 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     # the keypoint is, and a fit free in 3-D drifts along the normal (on two models'
     # validation scans the plane fit had 0.1-0.2 cm lower RMSE: experiments/heat_fit/)
     w0 = vf * top
+    q = torch.stack(rel, -1)                                                # (B, m, K, 3)
     c = (w0.unsqueeze(-1) * q).sum(-2) / w0.sum(-1, keepdim=True).clamp_min(1e-12)
     dq = (q - c.unsqueeze(-2)) * w0.unsqueeze(-1).sqrt()
     _, vec = torch.linalg.eigh(dq.transpose(-1, -2) @ dq + 1e-12 * torch.eye(3, dtype=h.dtype))
     U = vec[..., 1:]                                                        # (B, m, 3, 2)
     c2 = float(robust_scale) ** 2
-
-    def residual(x, s):
-        diff = x.unsqueeze(2) - q                                           # (B, m, K, 3)
-        dist = diff.norm(dim=-1).clamp_min(1e-9)
-        e = dist - s.unsqueeze(-1) * r                                      # (B, m, K)
-        cost = (vf * 2.0 * c2 * (torch.sqrt(1.0 + e * e / c2) - 1.0)).sum(-1)
-        return diff, dist, e, cost
-
-    # start: x at the start, s by least squares given x
-    x = x0.clone()
-    dist = (q - x.unsqueeze(2)).norm(dim=-1)
-    s = (vf * dist * r).sum(-1) / (vf * r * r).sum(-1).clamp_min(1e-12)
-    diff, dist, e, cost = residual(x, s)
-    lam = torch.full_like(cost, DAMPING)
-    k_dir = U.shape[-1]
-    eye = torch.eye(k_dir + 1, dtype=h.dtype)
-    for _ in range(ITERATIONS):
-        # Levenberg-Marquardt on the soft-L1 loss by reweighting: a step is taken where
-        # it lowers the cost (the damping then halves), else refused (the damping x10)
-        w = vf / torch.sqrt(1.0 + e * e / c2)
-        J = torch.cat([((diff / dist.unsqueeze(-1)).unsqueeze(-2) @ U.unsqueeze(2)).squeeze(-2),
-                       -r.unsqueeze(-1)], -1)                               # (B, m, K, k+1)
-        Jw = J * w.unsqueeze(-1)
-        A = Jw.transpose(-1, -2) @ J
-        g = (Jw * e.unsqueeze(-1)).sum(-2)
-        A = A + lam[..., None, None] * torch.diag_embed(torch.diagonal(A, dim1=-2, dim2=-1)) + 1e-12 * eye
-        step = torch.linalg.solve(A, -g.unsqueeze(-1)).squeeze(-1)
-        x_new = x + (U @ step[..., :k_dir].unsqueeze(-1)).squeeze(-1)
-        s_new = s + step[..., k_dir]
-        d_new, dist_new, e_new, cost_new = residual(x_new, s_new)
-        better = cost_new < cost
-        b3 = better.unsqueeze(-1)
-        x, s = torch.where(b3, x_new, x), torch.where(better, s_new, s)
-        diff = torch.where(b3.unsqueeze(-1), d_new, diff)
-        dist, e = torch.where(b3, dist_new, dist), torch.where(b3, e_new, e)
-        cost = torch.where(better, cost_new, cost)
-        lam = torch.where(better, lam * 0.5, lam * 10.0).clamp(1e-9, 1e9)
+    # the fit in the plane's coordinates: x = start + U a, so |x - q|^2 =
+    # |a - qu|^2 + qn^2 with qu = (qu0, qu1) and qn each point's in-plane and normal
+    # offsets from the start (computed once; every step below is on (B, m, K) tensors)
+    plane = lambda v: sum(rel[i] * v[..., i].unsqueeze(-1) for i in range(3))
+    qu0, qu1 = plane(vec[..., 1]), plane(vec[..., 2])
+    qn2 = plane(vec[..., 0]).square()
+    a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _levenberg_marquardt(
+        *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), c2))
+    x = x0 + a0.unsqueeze(-1) * U[..., 0] + a1.unsqueeze(-1) * U[..., 1]
     ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
     out = torch.where(ok.unsqueeze(-1), x, x0)
     return out.to(dtype=start.dtype, device=start.device)
+
+
+def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
+    """The fit's iterations in numpy float64 (B, m, K) arrays -> a0, a1, s (B, m).
+
+    In numpy because the work is ~45 small operations a step on ~10^4 numbers, where
+    torch's per-operation cost (~10 us) was 3/4 of the time. Levenberg-Marquardt on the
+    soft-L1 loss by reweighting: a step is taken where it lowers the cost (the damping
+    then halves), else refused (the damping x10)."""
+    neg_r = -r
+    eye = np.eye(3)
+
+    def residual(a0, a1, s):
+        du0, du1 = a0[..., None] - qu0, a1[..., None] - qu1
+        dist = np.maximum(np.sqrt(du0 * du0 + du1 * du1 + qn2), 1e-9)
+        e = dist + s[..., None] * neg_r                                     # dist - s r
+        root = np.sqrt(1.0 + e * e / c2)
+        cost = (vf * (root - 1.0)).sum(-1) * (2.0 * c2)
+        return np.stack([du0, du1, dist, e, root]), cost
+
+    # start: x at the start, s by least squares given x
+    a = np.zeros((3,) + qu0.shape[:-1])                                     # a0, a1, s
+    dist = np.sqrt(qu0 * qu0 + qu1 * qu1 + qn2)
+    a[2] = (vf * dist * r).sum(-1) / np.maximum((vf * r * r).sum(-1), 1e-12)
+    state, cost = residual(*a)
+    lam = np.full_like(cost, DAMPING)
+    for _ in range(ITERATIONS):
+        du0, du1, dist, e, root = state
+        J = np.stack([du0 / dist, du1 / dist, neg_r], -2)                   # (B, m, 3, K)
+        Jw = J * (vf / root)[..., None, :]
+        A = Jw @ J.swapaxes(-1, -2)                                         # (B, m, 3, 3)
+        g = (Jw @ e[..., None])[..., 0]                                     # (B, m, 3)
+        A = A + lam[..., None, None] * (A * eye) + 1e-12 * eye
+        step = np.linalg.solve(A, -g[..., None])[..., 0]
+        a_new = a + np.moveaxis(step, -1, 0)
+        state_new, cost_new = residual(*a_new)
+        better = cost_new < cost
+        a = np.where(better, a_new, a)
+        state = np.where(better[..., None], state_new, state)
+        cost = np.where(better, cost_new, cost)
+        lam = np.clip(np.where(better, lam * 0.5, lam * 10.0), 1e-9, 1e9)
+    return a
