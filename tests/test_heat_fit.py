@@ -81,6 +81,25 @@ def test_the_fit_reaches_into_a_hole_where_the_refined_mean_cannot():
     assert np.linalg.norm(x - FLAT_KEY) < 1e-4
 
 
+def test_with_the_peak_free_the_fit_is_exact_in_a_hole_off_the_keypoint():
+    """The hole 3 cm off the keypoint (a rim point nearer it than the others is the
+    hottest there): the local peak reads that rim as distance 0 and is pulled off by
+    ~1 mm or more; with the peak height free (log h quadratic in the position) the
+    Gaussian heat gives the keypoint exactly, and the peak's height does not matter."""
+    g = np.arange(-40, 41) * 0.007
+    xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + [0.013, -0.021]
+    pts = tilted(xy)
+    centre = tilted(np.array([[0.03, 0.0]]))[0] - tilted(np.zeros((1, 2)))[0] + FLAT_KEY
+    pts = pts[np.linalg.norm(pts - centre, axis=1) > 0.07]
+    start = tilted(np.array([[0.02, 0.01]])) - tilted(np.zeros((1, 2))) + FLAT_KEY   # on the plane
+    for peak_height in (1.0, 0.6):
+        h, p, x0 = as_torch(rbf(pts, FLAT_KEY, 0.2, peak_height)[:, None], pts, start)
+        local = fit_keypoints(h, p, x0, radius=0.2)[0, 0].numpy()
+        free = fit_keypoints(h, p, x0, radius=0.2, peak="free")[0, 0].numpy()
+        assert np.linalg.norm(local - FLAT_KEY) > 5e-4
+        assert np.linalg.norm(free - FLAT_KEY) < 1e-6
+
+
 def test_on_a_curved_surface_the_fit_stays_within_its_tangent_plane_error():
     """A sphere of 0.5 m radius (tighter than a leg top's flank), started on it 3 cm off:
     the keypoint found to a millimetre (the tangent plane at the start lies 0.9 mm off
@@ -149,6 +168,10 @@ def test_bad_knobs_are_refused_with_their_name(kw, message):
         fit_keypoints(h, p, x0, **kw)
     with pytest.raises(SemkpError, match="heat_fit = -1"):
         DecoderSettings(heat_fit=-1.0).check()
+    with pytest.raises(SemkpError, match="heat fit: peak = 'top', expected one of local, free"):
+        fit_keypoints(h, p, x0, radius=0.2, peak="top")
+    with pytest.raises(SemkpError, match="heat_fit_peak = 'top', expected one of local, free"):
+        DecoderSettings(heat_fit_peak="top").check()
 
 
 def test_the_shape_decoder_fits_the_searched_keypoints():

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.shape.heat_fit import fit_keypoints
+from semkp.shape.heat_fit import PEAKS, fit_keypoints
 from semkp.shape.model import ShapeModel
 
 #: Bumped whenever a change makes the decoder return other keypoints for the same heat
@@ -78,6 +78,8 @@ class DecoderSettings:
     heat_fit: float = 0.0          # m: radius of the heat fit of each searched keypoint
                                    # (0: none; semkp.shape.heat_fit), before the
                                    # joint refinement
+    heat_fit_peak: str = "local"   # the heat fit reads heats against the hottest point
+                                   # near the start ("local") or with the peak free ("free")
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -92,6 +94,8 @@ class DecoderSettings:
             raise SemkpError(f"shape decoder: shape_refine = {self.shape_refine}, expected >= 0 (m^2)")
         if not self.heat_fit >= 0:
             raise SemkpError(f"shape decoder: heat_fit = {self.heat_fit}, expected >= 0 metres (0: off)")
+        if self.heat_fit_peak not in PEAKS:
+            raise SemkpError(f"shape decoder: heat_fit_peak = {self.heat_fit_peak!r}, expected one of {', '.join(PEAKS)}")
         return self
 
     def to_meta(self) -> dict:
@@ -314,16 +318,16 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
     if not settings.heat_fit > 0:
         return search(cands, model, settings)
     d = search(cands, model, replace(settings, shape_refine=0.0))
-    X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit)
+    X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak)
     return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine)))
 
 
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
-                 placed: np.ndarray, radius: float) -> np.ndarray:
+                 placed: np.ndarray, radius: float, peak: str = "local") -> np.ndarray:
     """The searched keypoints (m, 3) metres, each fitted to its heat within `radius`
     (semkp.shape.heat_fit) but a placed one (it has no heat to fit) -> (m, 3)."""
     start = torch.from_numpy(np.asarray(keypoints, np.float64))[None]
-    X = fit_keypoints(heat[None], points[None], start, float(radius))[0].numpy()
+    X = fit_keypoints(heat[None], points[None], start, float(radius), peak=peak)[0].numpy()
     return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
 
 

@@ -159,7 +159,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
     by_radius = {}
     for radius in heat_fits:
-        X = np.stack([fit_searched(h, p, d.keypoints, d.placed, float(radius)) if radius > 0
+        X = np.stack([fit_searched(h, p, d.keypoints, d.placed, float(radius), base.heat_fit_peak) if radius > 0
                       else d.keypoints for (h, p), d in zip(clouds, searched[chosen])])
         by_radius[float(radius)] = rmse_cm(model.map_refine(X, tau), truth)
     best_radius = min(by_radius.values())
@@ -171,7 +171,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
               "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
               "shape_refine": tau, "build_sigma": model.build_sigma,
               "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in by_radius.items()},
-              "heat_fit": radius,
+              "heat_fit": radius, "heat_fit_peak": settings.heat_fit_peak,
               "n_fit": model.n_fit}
     return model, settings, report
 

@@ -60,6 +60,9 @@ RATIO_EPS = 1e-4
 #: Points kept per keypoint at most: the hottest of those selected (a 25 cm ball holds
 #: ~1500 of 20000 points; the cap bounds memory for dense clouds).
 MAX_POINTS = 4096
+#: How the heats are read: against the hottest point near the start, or with the peak
+#: height free (_free_peak).
+PEAKS = ("local", "free")
 
 
 def check_fit(radius: float, min_relative: float, robust_scale: float) -> None:
@@ -74,11 +77,15 @@ def check_fit(radius: float, min_relative: float, robust_scale: float) -> None:
 
 def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
                   radius: float, min_relative: float = MIN_RELATIVE,
-                  robust_scale: float = ROBUST_SCALE) -> torch.Tensor:
+                  robust_scale: float = ROBUST_SCALE, peak: str = "local") -> torch.Tensor:
     """heat (B, n, m), points (B, n, 3), start (B, m, 3) metres -> (B, m, 3) metres,
     each keypoint fitted to its heat around its start (module docstring). radius 0:
-    the start, unchanged."""
+    the start, unchanged. peak "local": the heats are read against the hottest point
+    near the start; "free": the peak height is a free unknown (_free_peak)."""
     check_fit(radius, min_relative, robust_scale)
+    if peak not in PEAKS:
+        raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
+    free_peak = peak == "free"
     if radius == 0:
         return start.clone()
     B, n, m = heat.shape
@@ -124,8 +131,12 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     plane = lambda v: sum(rel[i] * v[..., i].unsqueeze(-1) for i in range(3))
     qu0, qu1 = plane(vec[..., 1]), plane(vec[..., 2])
     qn2 = plane(vec[..., 0]).square()
-    a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _levenberg_marquardt(
-        *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), c2))
+    if free_peak:
+        a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _free_peak(
+            *(t.cpu().numpy() for t in (qu0, qu1, qn2, top, vf))))
+    else:
+        a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _levenberg_marquardt(
+            *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), c2))
     x = x0 + a0.unsqueeze(-1) * U[..., 0] + a1.unsqueeze(-1) * U[..., 1]
     ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
     out = torch.where(ok.unsqueeze(-1), x, x0)
@@ -172,3 +183,29 @@ def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
         cost = np.where(better, cost_new, cost)
         lam = np.clip(np.where(better, lam * 0.5, lam * 10.0), 1e-9, 1e9)
     return a
+
+
+def _free_peak(qu0, qu1, qn2, ratio, vf):
+    """The fit with the peak height free, in numpy float64 (B, m, K) arrays -> a0, a1,
+    s (B, m); s = 1 / sqrt(g), not positive where the fit failed.
+
+    The heat is a Gaussian of the distance, log h = log h0 - |x - q|^2 / s^2; with
+    x = start + U a and a point's in-plane offset u and normal offset v from the start,
+
+        log h = c + b . u - g (|u|^2 + v^2),     g = 1 / s^2, a = b / (2 g),
+
+    linear in (c, b, g): one weighted least-squares solve (weights h^2, as the noise of
+    log h is that of h over h). h0 is free, so in a hole (the keypoint's cameras
+    missing) the peak is put where the curvature of the heats around it says, not on
+    the rim's hottest point. `ratio` is h over the local peak: its log differs from
+    log h by a constant per keypoint, which c takes."""
+    y = np.log(np.maximum(ratio, RATIO_EPS))
+    X = np.stack([np.ones_like(qu0), qu0, qu1, -(qu0 * qu0 + qu1 * qu1 + qn2)], -2)   # (B, m, 4, K)
+    Xw = X * (vf * ratio * ratio)[..., None, :]
+    M = Xw @ X.swapaxes(-1, -2) + 1e-12 * np.eye(4)                                   # (B, m, 4, 4)
+    theta = np.linalg.solve(M, (Xw @ y[..., None]))[..., 0]                           # (B, m, 4)
+    g = theta[..., 3]
+    safe = np.where(g > 0, g, 1.0)
+    a0, a1 = theta[..., 1] / (2 * safe), theta[..., 2] / (2 * safe)
+    s = np.where(g > 0, 1.0 / np.sqrt(safe), -1.0)
+    return np.stack([a0, a1, s])

@@ -24,10 +24,12 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.fit import BUILD_SIGMA, configurations_of, fit_decoder, read_annotation_folder
+    from semkp.shape.decode import DecoderSettings
     from semkp.shape.model import check_build_sigma
 
     mirror = bool(cfg.get("mirror", True))
     build_sigma = check_build_sigma(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
+    base = DecoderSettings(heat_fit_peak=str(cfg.get("fit_peak", "local"))).check()   # so is this
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -44,7 +46,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     if not dm.files.get("val"):
         raise SemkpError("the data has no validation split to choose the decoder's weight on")
     floor = cfg.get("floor")
-    decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device,
+    decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device, base=base,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
                                   build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)))
@@ -57,7 +59,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m, build_sigma {model.build_sigma:g}; "
+            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak), build_sigma {model.build_sigma:g}; "
             f"validation RMSE {report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}, "
             f"by heat_fit {report['val_rmse_cm_by_heat_fit']}; floor {model.floor:.4f}; "
             f"written to {predictor.path}")
