@@ -444,6 +444,9 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     r = subprocess.run(base + [f"ckpt={ck}", "build_sigma=0.7"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "build_sigma = 0.7: expected a number in [0, 0.5)" in r.stderr
+    r = subprocess.run(base + [f"ckpt={ck}", "fit_peak=top"], capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "heat_fit_peak = 'top', expected one of local, free" in r.stderr
     r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -461,6 +464,7 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     from semkp.shape.fit import HEAT_FIT_GRID
     assert len(meta["shape_decoder_fit"]["val_rmse_cm_by_heat_fit"]) == len(HEAT_FIT_GRID)
     assert meta["shape_decoder"]["settings"]["heat_fit"] == meta["shape_decoder_fit"]["heat_fit"]
+    assert meta["shape_decoder"]["settings"]["heat_fit_peak"] == meta["shape_decoder_fit"]["heat_fit_peak"] == "local"
     r = subprocess.run(base + ["ckpt=pretrained"], capture_output=True, text=True)
     assert r.returncode == 1 and "bundle=true" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run(base + [f"ckpt={tmp_path / 'none.ckpt'}"], capture_output=True, text=True)
