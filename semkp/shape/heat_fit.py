@@ -25,8 +25,9 @@ hardly how far off it, and a fit free in 3-D drifts along the normal. rho is the
 soft-L1 loss of scale `robust_scale` (m), so a few points whose heat is off do not pull
 the fit. It is minimised by Levenberg-Marquardt on the reweighted residuals (a step is
 kept only where it lowers the loss) for the 3 unknowns (x in the plane, s) of every
-scan and keypoint at once (in numpy: _levenberg_marquardt). A fit that has fewer than MIN_POINTS points, a scale that is
-not positive, or that lands farther than `radius` from its start keeps the start.
+scan and keypoint at once (in numpy: _levenberg_marquardt). A fit that has fewer than
+MIN_POINTS points, a scale that is not positive, or that lands farther than `radius`
+from its start keeps the start.
 
 What it cannot do: in a hole the hottest remaining point (on the rim) is taken as the
 peak, so the rim reads as distance 0; the fit is exact for a hole centred on the
@@ -65,7 +66,7 @@ MAX_POINTS = 4096
 PEAKS = ("local", "free")
 
 
-def check_fit(radius: float, min_relative: float, robust_scale: float) -> None:
+def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str = "local") -> None:
     """SemkpError for knobs the fit cannot use (radius 0 means the fit is off)."""
     if not radius >= 0:
         raise SemkpError(f"heat fit: radius = {radius}, expected >= 0 metres (0: off)")
@@ -73,6 +74,8 @@ def check_fit(radius: float, min_relative: float, robust_scale: float) -> None:
         raise SemkpError(f"heat fit: min_relative = {min_relative}, expected in (0, 1)")
     if not robust_scale > 0:
         raise SemkpError(f"heat fit: robust_scale = {robust_scale}, expected > 0 metres")
+    if peak not in PEAKS:
+        raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
 
 
 def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
@@ -82,10 +85,7 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     each keypoint fitted to its heat around its start (module docstring). radius 0:
     the start, unchanged. peak "local": the heats are read against the hottest point
     near the start; "free": the peak height is a free unknown (_free_peak)."""
-    check_fit(radius, min_relative, robust_scale)
-    if peak not in PEAKS:
-        raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
-    free_peak = peak == "free"
+    check_fit(radius, min_relative, robust_scale, peak)
     if radius == 0:
         return start.clone()
     B, n, m = heat.shape
@@ -101,9 +101,9 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     cols = near.any(1).any(0).nonzero().squeeze(1)
     near, ht = near[..., cols], h[:, cols].transpose(1, 2)                  # (B, m, n')
     pc, n = [c[:, cols] for c in pc], int(cols.numel())
-    peak = torch.where(near, ht, torch.full_like(ht, -torch.inf)).amax(-1, keepdim=True)
-    ratio = ht / peak.clamp_min(1e-12)
-    sel = near & (ratio >= min_relative) & (peak > 0)
+    local_peak = torch.where(near, ht, torch.full_like(ht, -torch.inf)).amax(-1, keepdim=True)
+    ratio = ht / local_peak.clamp_min(1e-12)
+    sel = near & (ratio >= min_relative) & (local_peak > 0)
     # compact each channel's selected points to the front: (B, m, K), the hottest first
     k = int(min(max(int(sel.sum(-1).max()), 1), MAX_POINTS))
     key = torch.where(sel, ratio, torch.full_like(ratio, -1.0))
@@ -111,7 +111,6 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     valid = top >= min_relative
     # each selected point's offset from the start, per coordinate: 3 x (B, m, K)
     rel = [pc[i].unsqueeze(1).expand(B, m, n).gather(2, rows) - xc[i].unsqueeze(2) for i in range(3)]
-    r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))                   # (B, m, K)
     vf = valid.double()
     count = vf.sum(-1)                                                      # (B, m)
     # x moves in the selected points' weighted principal plane (the surface's tangent
@@ -124,19 +123,19 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     dq = (q - c.unsqueeze(-2)) * w0.unsqueeze(-1).sqrt()
     _, vec = torch.linalg.eigh(dq.transpose(-1, -2) @ dq + 1e-12 * torch.eye(3, dtype=h.dtype))
     U = vec[..., 1:]                                                        # (B, m, 3, 2)
-    c2 = float(robust_scale) ** 2
     # the fit in the plane's coordinates: x = start + U a, so |x - q|^2 =
     # |a - qu|^2 + qn^2 with qu = (qu0, qu1) and qn each point's in-plane and normal
     # offsets from the start (computed once; every step below is on (B, m, K) tensors)
     plane = lambda v: sum(rel[i] * v[..., i].unsqueeze(-1) for i in range(3))
     qu0, qu1 = plane(vec[..., 1]), plane(vec[..., 2])
     qn2 = plane(vec[..., 0]).square()
-    if free_peak:
+    if peak == "free":
         a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _free_peak(
             *(t.cpu().numpy() for t in (qu0, qu1, qn2, top, vf))))
     else:
+        r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))               # (B, m, K)
         a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _levenberg_marquardt(
-            *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), c2))
+            *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), float(robust_scale) ** 2))
     x = x0 + a0.unsqueeze(-1) * U[..., 0] + a1.unsqueeze(-1) * U[..., 1]
     ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
     out = torch.where(ok.unsqueeze(-1), x, x0)
