@@ -26,6 +26,7 @@ from lightning.fabric.utilities.apply_func import move_data_to_device
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, fit_searched, search
+from semkp.shape.heat_fit import support_counts
 from semkp.shape.model import ShapeModel
 
 #: Shape weights tried on the validation scans. One: a validation split drawn from the
@@ -115,7 +116,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
     cheapest placement that stays within it; at those, the smallest `shape_refine`
     within `tolerance` of its best; at that, the smallest of `heat_fits` (the heat fit's
-    radius) within `tolerance` of its best. `build_sigma` widens the shape model's covariance by a
+    radius) within `tolerance` of its best (with the peak "hole": at the local peak, then
+    each keypoint's reference support at that radius). `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
@@ -157,14 +159,28 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     by_tau = {float(t): rmse_cm(model.map_refine(searched_X, float(t)), truth) for t in shape_refines}
     best_tau = min(by_tau.values())
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
-    by_radius = {}
+    # the radius with the peak mode asked for, but "hole" with the local peak: its
+    # reference counts are read at the chosen radius, so they come after it
+    peak = "local" if base.heat_fit_peak == "hole" else base.heat_fit_peak
+    by_radius, fitted = {}, {}
     for radius in heat_fits:
-        X = np.stack([fit_searched(h, p, d.keypoints, d.placed, float(radius), base.heat_fit_peak) if radius > 0
-                      else d.keypoints for (h, p), d in zip(clouds, searched[chosen])])
+        fitted[float(radius)] = X = np.stack([
+            fit_searched(h, p, d.keypoints, d.placed, float(radius), peak) if radius > 0
+            else d.keypoints for (h, p), d in zip(clouds, searched[chosen])])
         by_radius[float(radius)] = rmse_cm(model.map_refine(X, tau), truth)
     best_radius = min(by_radius.values())
     radius = min(r for r, v in by_radius.items() if v <= best_radius * (1.0 + tolerance))
     settings = replace(settings, shape_refine=tau, heat_fit=radius)
+    hole_rmse = None
+    if base.heat_fit_peak == "hole" and radius > 0:
+        # each keypoint's reference support: the median over the clean validation scans of
+        # the points around its fitted place (a hole is read against it)
+        counts = np.stack([support_counts(p[None], torch.from_numpy(X)[None])[0].numpy()
+                           for (_, p), X in zip(clouds, fitted[radius])])          # (N, m)
+        settings = replace(settings, support_ref=[float(c) for c in np.maximum(np.median(counts, 0), 1.0)])
+        X = np.stack([fit_searched(h, p, d.keypoints, d.placed, radius, "hole", settings.support_ref,
+                                   settings.hole_support) for (h, p), d in zip(clouds, searched[chosen])])
+        hole_rmse = rmse_cm(model.map_refine(X, tau), truth)
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
@@ -173,6 +189,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
               "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in by_radius.items()},
               "heat_fit": radius, "heat_fit_peak": settings.heat_fit_peak,
               "n_fit": model.n_fit}
+    if hole_rmse is not None:
+        report.update(support_ref=settings.support_ref, hole_support=settings.hole_support,
+                      val_rmse_cm_hole=hole_rmse)
     return model, settings, report
 
 

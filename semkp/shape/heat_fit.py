@@ -31,7 +31,11 @@ from its start keeps the start.
 
 What it cannot do: in a hole the hottest remaining point (on the rim) is taken as the
 peak, so the rim reads as distance 0; the fit is exact for a hole centred on the
-keypoint and pulled towards the nearer rim otherwise.
+keypoint and pulled towards the nearer rim otherwise. With the peak height free
+(peak "free", _free_peak) the fit is exact in a hole off the keypoint too, but on a
+complete heat the local peak is the better anchor; peak "hole" uses the free peak only
+where the keypoint has lost its support (hole_mask: few points around the adopted fit's
+keypoint, against the checkpoint's reference and the scan's own density).
 
 Measured on validation scans only (experiments/heat_fit/): see docs/shape.md.
 """
@@ -61,12 +65,23 @@ RATIO_EPS = 1e-4
 #: Points kept per keypoint at most: the hottest of those selected (a 25 cm ball holds
 #: ~1500 of 20000 points; the cap bounds memory for dense clouds).
 MAX_POINTS = 4096
-#: How the heats are read: against the hottest point near the start, or with the peak
-#: height free (_free_peak).
-PEAKS = ("local", "free")
+#: How the heats are read: against the hottest point near the start ("local"), with the
+#: peak height free (_free_peak), or free only where the keypoint has lost its support
+#: ("hole": hole_mask).
+PEAKS = ("local", "free", "hole")
+#: Metres: a keypoint's support is the number of input points within this of it. 8 cm
+#: told an occluded keypoint (its two main cameras dropped) from a clean one best of 3,
+#: 5 and 8 cm on two models' validation scans (AUROC 0.93 / 0.92, normalised per
+#: keypoint; the peak heat: 0.61 / 0.25; experiments/heat_fit/).
+SUPPORT_RADIUS = 0.08
+#: Peak "hole": the free peak where a keypoint's support, over its reference and over the
+#: scan's median of that ratio, is below this. 0.5-0.7 scored alike on those validation
+#: scans; 0.5 switches 1-3 % of clean keypoints and about half of the occluded ones.
+HOLE_SUPPORT = 0.5
 
 
-def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str = "local") -> None:
+def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str = "local",
+              support_ref=None, hole_support: float = HOLE_SUPPORT) -> None:
     """SemkpError for knobs the fit cannot use (radius 0 means the fit is off)."""
     if not radius >= 0:
         raise SemkpError(f"heat fit: radius = {radius}, expected >= 0 metres (0: off)")
@@ -76,16 +91,50 @@ def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str
         raise SemkpError(f"heat fit: robust_scale = {robust_scale}, expected > 0 metres")
     if peak not in PEAKS:
         raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
+    if peak == "hole" and radius > 0:
+        check_support(support_ref, hole_support)
+
+
+def check_support(support_ref, hole_support: float) -> None:
+    """SemkpError unless support_ref is a list of positive counts and hole_support in (0, 1]."""
+    if support_ref is None or not len(support_ref) or not all(float(c) > 0 for c in support_ref):
+        raise SemkpError(f"heat fit: peak 'hole' needs support_ref, each keypoint's reference "
+                         f"count of points (> 0), got {support_ref!r}")
+    if not 0 < hole_support <= 1:
+        raise SemkpError(f"heat fit: hole_support = {hole_support}, expected in (0, 1]")
+
+
+def support_counts(points: torch.Tensor, X: torch.Tensor, radius: float = SUPPORT_RADIUS) -> torch.Tensor:
+    """points (B, n, 3), X (B, m, 3) metres -> (B, m) float: how many points lie within
+    `radius` of each keypoint (its support: a keypoint whose cameras are missing has few)."""
+    d = torch.cdist(X.double(), points.double(), compute_mode="donot_use_mm_for_euclid_dist")
+    return (d <= radius).sum(-1).double()
+
+
+def hole_mask(support: torch.Tensor, support_ref, hole_support: float = HOLE_SUPPORT) -> torch.Tensor:
+    """support (B, m) counts, support_ref (m,) -> (B, m) bool: the keypoints whose support
+    over its reference, divided by the scan's median of that ratio (so a scan denser or
+    sparser overall, a larger or smaller animal, is read against itself), is below
+    hole_support."""
+    ref = torch.as_tensor(np.asarray(support_ref, np.float64), dtype=support.dtype)
+    if ref.shape[-1] != support.shape[-1]:
+        raise SemkpError(f"heat fit: support_ref has {ref.shape[-1]} keypoints, the heat {support.shape[-1]}")
+    q = support / ref.clamp_min(1e-12)
+    med = torch.quantile(q, 0.5, dim=-1, keepdim=True)   # the mean of the two middle ones
+    return q < hole_support * med
 
 
 def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
                   radius: float, min_relative: float = MIN_RELATIVE,
-                  robust_scale: float = ROBUST_SCALE, peak: str = "local") -> torch.Tensor:
+                  robust_scale: float = ROBUST_SCALE, peak: str = "local",
+                  support_ref=None, hole_support: float = HOLE_SUPPORT) -> torch.Tensor:
     """heat (B, n, m), points (B, n, 3), start (B, m, 3) metres -> (B, m, 3) metres,
     each keypoint fitted to its heat around its start (module docstring). radius 0:
     the start, unchanged. peak "local": the heats are read against the hottest point
-    near the start; "free": the peak height is a free unknown (_free_peak)."""
-    check_fit(radius, min_relative, robust_scale, peak)
+    near the start; "free": the peak height is a free unknown (_free_peak); "hole":
+    local, but free where the local fit's keypoint has lost its support (hole_mask, with
+    support_ref (m,) the reference counts and hole_support the threshold)."""
+    check_fit(radius, min_relative, robust_scale, peak, support_ref, hole_support)
     if radius == 0:
         return start.clone()
     B, n, m = heat.shape
@@ -129,16 +178,27 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     plane = lambda v: sum(rel[i] * v[..., i].unsqueeze(-1) for i in range(3))
     qu0, qu1 = plane(vec[..., 1]), plane(vec[..., 2])
     qn2 = plane(vec[..., 0]).square()
-    if peak == "free":
-        a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _free_peak(
-            *(t.cpu().numpy() for t in (qu0, qu1, qn2, top, vf))))
-    else:
+
+    def placed(a) -> torch.Tensor:
+        """a0, a1, s (B, m) of a solver -> its keypoints, the start where it failed."""
+        a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in a)
+        x = x0 + a0.unsqueeze(-1) * U[..., 0] + a1.unsqueeze(-1) * U[..., 1]
+        ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
+        return torch.where(ok.unsqueeze(-1), x, x0), ok
+
+    if peak != "local":
+        free, free_ok = placed(_free_peak(*(t.cpu().numpy() for t in (qu0, qu1, qn2, top, vf))))
+    if peak != "free":
         r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))               # (B, m, K)
-        a0, a1, s = (torch.from_numpy(v).to(h.dtype) for v in _levenberg_marquardt(
-            *(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)), float(robust_scale) ** 2))
-    x = x0 + a0.unsqueeze(-1) * U[..., 0] + a1.unsqueeze(-1) * U[..., 1]
-    ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
-    out = torch.where(ok.unsqueeze(-1), x, x0)
+        local, _ = placed(_levenberg_marquardt(*(t.cpu().numpy() for t in (qu0, qu1, qn2, r, vf)),
+                                               float(robust_scale) ** 2))
+    if peak == "local":
+        out = local
+    elif peak == "free":
+        out = free
+    else:  # the free peak only where the local fit's keypoint has few points around it
+        hole = hole_mask(support_counts(p, local), support_ref, hole_support) & free_ok
+        out = torch.where(hole.unsqueeze(-1), free, local)
     return out.to(dtype=start.dtype, device=start.device)
 
 
