@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from semkp.errors import SemkpError
-from semkp.shape.heat_fit import MIN_POINTS, fit_keypoints
+from semkp.shape.heat_fit import MIN_POINTS, SUPPORT_RADIUS, fit_keypoints, hole_mask, support_counts
 from semkp.inference.keypoints import refined_keypoints
 from semkp.shape import DecoderSettings, ShapeModel, decode_scan
 from semkp.scan import CATTLE
@@ -100,6 +100,55 @@ def test_with_the_peak_free_the_fit_is_exact_in_a_hole_off_the_keypoint():
         assert np.linalg.norm(free - FLAT_KEY) < 1e-6
 
 
+def test_support_is_the_points_within_8_cm_read_against_its_reference_and_the_scan():
+    """Counts by exact distances (a point at 7.9 cm counts, one at 8.1 cm does not); the
+    hole mask divides each count by its reference and then by the scan's median of that
+    ratio, so a scan twice as dense (or an animal half the size) reads the same."""
+    X = torch.zeros(1, 2, 3, dtype=torch.float64)
+    X[0, 1, 0] = 1.0
+    pts = torch.tensor([[[0.0, 0.05, 0.0], [0.0, 0.0, 0.079], [0.081, 0.0, 0.0], [1.0, 0.0, 0.0]]],
+                       dtype=torch.float64)
+    assert SUPPORT_RADIUS == 0.08
+    assert support_counts(pts, X).tolist() == [[2.0, 1.0]]
+    ref = [10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
+    support = torch.tensor([ref], dtype=torch.float64)
+    assert not hole_mask(support, ref).any()                      # every ratio 1
+    support[0, 2] = 10.0                                          # 1/3 of its reference
+    assert hole_mask(support, ref).tolist() == [[False, False, True, False, False, False]]
+    assert torch.equal(hole_mask(2 * support, ref), hole_mask(support, ref))
+    support[0, 2] = 15.0                                          # exactly half: not a hole
+    assert not hole_mask(support, ref).any()
+    with pytest.raises(SemkpError, match="support_ref has 5 keypoints, the heat 6"):
+        hole_mask(support, ref[:5])
+
+
+def test_the_peak_hole_takes_the_free_fit_only_where_a_keypoint_lost_its_support():
+    """Three keypoints on one plane: the first in a hole 3 cm off it (its cameras
+    missing: 156 points within 8 cm of its local fit, 421 on the complete grid), the
+    others on the complete grid. With the complete grid's counts as the reference, the
+    hole keypoint gets the free peak's exact answer and the others the local fit's."""
+    g = np.arange(-60, 61) * 0.007
+    xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + [0.013, -0.021]
+    full = tilted(xy)
+    shift = lambda uv: tilted(np.array([uv]))[0] - tilted(np.zeros((1, 2)))[0]
+    others = [FLAT_KEY + shift([-0.25, 0.1]), FLAT_KEY + shift([0.1, -0.25])]
+    pts = full[np.linalg.norm(full - (FLAT_KEY + shift([0.03, 0.0])), axis=1) > 0.07]
+    heat = np.stack([rbf(pts, k, 0.2) for k in [FLAT_KEY] + others], 1)
+    start = np.stack([FLAT_KEY + shift([0.02, 0.01])] + [k + shift([0.01, -0.01]) for k in others])
+    h, p, x0 = as_torch(heat, pts, start)
+    ref = support_counts(*as_torch(full, np.stack([FLAT_KEY] + others)))[0].tolist()
+    local = fit_keypoints(h, p, x0, radius=0.2)[0]
+    free = fit_keypoints(h, p, x0, radius=0.2, peak="free")[0]
+    hole = fit_keypoints(h, p, x0, radius=0.2, peak="hole", support_ref=ref)[0]
+    assert torch.equal(hole[0], free[0]) and torch.equal(hole[1:], local[1:])
+    assert np.linalg.norm(hole[0].numpy() - FLAT_KEY) < 1e-6
+    assert np.linalg.norm(local[0].numpy() - FLAT_KEY) > 5e-4
+    # against a reference as sparse as the hole, no keypoint is in one: the local fit
+    sparse = fit_keypoints(h, p, x0, radius=0.2, peak="hole",
+                           support_ref=support_counts(p, local[None])[0].tolist())[0]
+    assert torch.equal(sparse, local)
+
+
 def test_on_a_curved_surface_the_fit_stays_within_its_tangent_plane_error():
     """A sphere of 0.5 m radius (tighter than a leg top's flank), started on it 3 cm off:
     the keypoint found to a millimetre (the tangent plane at the start lies 0.9 mm off
@@ -168,10 +217,19 @@ def test_bad_knobs_are_refused_with_their_name(kw, message):
         fit_keypoints(h, p, x0, **kw)
     with pytest.raises(SemkpError, match="heat_fit = -1"):
         DecoderSettings(heat_fit=-1.0).check()
-    with pytest.raises(SemkpError, match="heat fit: peak = 'top', expected one of local, free"):
+    with pytest.raises(SemkpError, match="heat fit: peak = 'top', expected one of local, free, hole"):
         fit_keypoints(h, p, x0, radius=0.2, peak="top")
-    with pytest.raises(SemkpError, match="heat_fit_peak = 'top', expected one of local, free"):
+    with pytest.raises(SemkpError, match="heat_fit_peak = 'top', expected one of local, free, hole"):
         DecoderSettings(heat_fit_peak="top").check()
+    with pytest.raises(SemkpError, match="heat fit: peak 'hole' needs support_ref"):
+        fit_keypoints(h, p, x0, radius=0.2, peak="hole")
+    with pytest.raises(SemkpError, match="heat fit: peak 'hole' needs support_ref.*got \\[0.0\\]"):
+        fit_keypoints(h, p, x0, radius=0.2, peak="hole", support_ref=[0.0])
+    with pytest.raises(SemkpError, match="hole_support = 0.0, expected in"):
+        fit_keypoints(h, p, x0, radius=0.2, peak="hole", support_ref=[10.0], hole_support=0.0)
+    with pytest.raises(SemkpError, match="^shape decoder: peak 'hole' needs support_ref"):
+        DecoderSettings(heat_fit=0.2, heat_fit_peak="hole").check()
+    DecoderSettings(heat_fit=0.0, heat_fit_peak="hole").check()   # the fit off: nothing to read
 
 
 def test_the_shape_decoder_fits_the_searched_keypoints():

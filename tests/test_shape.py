@@ -7,6 +7,7 @@ import itertools
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from semkp.inference.keypoints import extract_keypoints, resolve_method
 from semkp.inference.metrics import KeypointError
 from semkp.scan import CATTLE
 from semkp.shape import DecoderSettings, ShapeDecoder, ShapeModel, decode_scan
-from semkp.shape.decode import HEAT_EPS, Candidates, configuration_energy, search
+from semkp.shape.decode import HEAT_EPS, Candidates, configuration_energy, find_candidates, search
 from semkp.shape.fit import SHAPE_REFINE_GRID, choose_settings, read_annotation_folder
 from semkp.shape.model import mirror, similarity_align
 
@@ -350,6 +351,31 @@ def test_choose_settings_takes_the_smallest_heat_fit_radius_as_good_as_the_best(
     assert no_fit.heat_fit == 0.0
 
 
+def test_choose_settings_with_the_peak_hole_stores_each_keypoints_reference_support():
+    """The radius is chosen as with the local peak; then each keypoint's reference is the
+    median over the validation scans of the points within 8 cm of its fitted place, and
+    the stored settings decode with it (and survive the checkpoint's meta)."""
+    from semkp.shape.decode import fit_searched
+    from semkp.shape.heat_fit import support_counts
+    scans = [cloud_with_heat(decoy_heat=0.0, seed=s)[:2] + (COW,) for s in range(3)]
+    kw = dict(weights=(0.1,), missing_heats=(0.05,), shape_refines=(0.0, 1e-3), heat_fits=(0.0, 0.1, 0.2))
+    _, local, local_report = choose_settings(herd(), PERM, scans, **kw)
+    model, hole, report = choose_settings(herd(), PERM, scans, base=DecoderSettings(heat_fit_peak="hole"), **kw)
+    assert hole.heat_fit == local.heat_fit > 0 and hole.shape_refine == local.shape_refine
+    assert report["val_rmse_cm_by_heat_fit"] == local_report["val_rmse_cm_by_heat_fit"]
+    s0 = replace(hole, shape_refine=0.0, heat_fit=0.0)
+    counts = []
+    for h, p, _ in scans:
+        d = search(find_candidates(h, p, s0), model, s0)
+        X = fit_searched(h, p, d.keypoints, d.placed, hole.heat_fit)
+        counts.append(support_counts(p[None], torch.from_numpy(X)[None])[0].numpy())
+    assert hole.support_ref == report["support_ref"] == list(np.median(counts, 0))
+    assert hole.heat_fit_peak == "hole" and "support_ref" not in local_report
+    assert DecoderSettings.from_meta(hole.to_meta()) == hole
+    decoded = decode_scan(scans[0][0], scans[0][1], model, hole)
+    assert np.isfinite(decoded.keypoints).all()
+
+
 def test_decoder_meta_round_trip_and_method_resolution(model):
     dec = ShapeDecoder(model, DecoderSettings(weight=0.3))
     back = ShapeDecoder.from_meta(json.loads(json.dumps(dec.to_meta())))
@@ -415,6 +441,7 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     assert fit["build_sigma"] == BUILD_SIGMA and p.decoder.model.build_sigma == BUILD_SIGMA
     assert info["shape_refine_m2"] == fit["shape_refine"] == p.decoder.settings.shape_refine
     assert info["heat_fit_m"] == fit["heat_fit"] == p.decoder.settings.heat_fit
+    assert info["heat_fit_peak"] == ("local" if info["heat_fit_m"] else None)   # the default peak
     # shape_refine= over the stored value: the same heat, the keypoints moved together
     other_tau = 0.005 if fit["shape_refine"] < 0.005 else 0.001
     refined_out = tmp_path / "refine"
@@ -446,7 +473,7 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     assert "build_sigma = 0.7: expected a number in [0, 0.5)" in r.stderr
     r = subprocess.run(base + [f"ckpt={ck}", "fit_peak=top"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
-    assert "heat_fit_peak = 'top', expected one of local, free" in r.stderr
+    assert "heat_fit_peak = 'top', expected one of local, free, hole" in r.stderr
     r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

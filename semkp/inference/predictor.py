@@ -169,6 +169,14 @@ class Predictor:
         """The heat fit's radius (m, 0: off) the decoder runs with; None without one."""
         return self.decoder.settings.heat_fit if self.decoder is not None else None
 
+    @property
+    def heat_fit_peak(self) -> str | None:
+        """How the heat fit reads the heats ("local", "free", "hole": semkp.shape.heat_fit)
+        where it runs; None without a decoder or with the fit off."""
+        if self.decoder is None or not self.decoder.settings.heat_fit > 0:
+            return None
+        return self.decoder.settings.heat_fit_peak
+
     def set_shape_refine(self, value) -> None:
         """A command's `shape_refine=` (m^2, the shape decoder's joint refinement,
         semkp.shape.DecoderSettings) over the checkpoint's stored value; None keeps it.
