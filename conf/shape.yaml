@@ -15,6 +15,7 @@ defaults:
 
 ckpt: null          # a checkpoint of semkp.train (rewritten in place), or `pretrained`
 annotations: null   # a folder of annotation CSVs (or ROOT with annotations/); null: data's training split
+weight: null        # the shape weight of the decoder (of d2 / 2 against -log heat); null: semkp.shape.fit.WEIGHTS (0.1)
 floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6 m); null: the network's own validation error
 mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.models.mirror)
 build_sigma: 0.1    # the shape model's covariance widened by a per-axis scale of this sd (aug=all's scale.sigma); 0: the herd's own

@@ -69,6 +69,18 @@ TOLERANCE = 0.01
 FLOOR_RANGE = (0.01, 0.08)
 
 
+def check_weight(value) -> float:
+    """A command's `weight=` (the shape weight, instead of WEIGHTS' grid) -> float;
+    SemkpError unless a number >= 0."""
+    try:
+        w = float(value)
+    except (TypeError, ValueError):
+        w = float("nan")
+    if not w >= 0:
+        raise SemkpError(f"shape decoder: weight = {value}: expected a number >= 0")
+    return w
+
+
 def configurations_of(files: Sequence[Path]) -> np.ndarray:
     """Annotated keypoints (N, m, 3) metres of preprocessed scans (npz)."""
     if not files:
@@ -223,16 +235,18 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
                 mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA,
-                heat_fit: bool = True):
+                heat_fit: bool = True, weights: Sequence[float] = WEIGHTS):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
     unless `mirror` is off; the joint refinement's variance too with `refine`, and the
     heat fit's radius with `heat_fit`; the
-    covariance widened by a per-axis scale of sd `build_sigma`)
+    covariance widened by a per-axis scale of sd `build_sigma`; the shape weights tried:
+    `weights`, WEIGHTS by default)
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
+                                              weights=weights,
                                               shape_refines=SHAPE_REFINE_GRID if refine else (0.0,),
                                               build_sigma=build_sigma,
                                               heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,))

@@ -24,12 +24,14 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.decode import DecoderSettings
-    from semkp.shape.fit import BUILD_SIGMA, configurations_of, fit_decoder, read_annotation_folder
+    from semkp.shape.fit import (BUILD_SIGMA, WEIGHTS, check_weight, configurations_of, fit_decoder,
+                                 read_annotation_folder)
     from semkp.shape.model import check_build_sigma
 
     mirror = bool(cfg.get("mirror", True))
     build_sigma = check_build_sigma(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
     base = DecoderSettings(heat_fit_peak=str(cfg.get("fit_peak", "local"))).check()   # so is this
+    weights = WEIGHTS if cfg.get("weight") in (None, "", "null") else (check_weight(cfg.get("weight")),)
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -49,7 +51,8 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device, base=base,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
-                                  build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)))
+                                  build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)),
+                                  weights=weights)
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
