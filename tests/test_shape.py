@@ -474,14 +474,19 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     r = subprocess.run(base + [f"ckpt={ck}", "fit_peak=top"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "heat_fit_peak = 'top', expected one of local, free, hole" in r.stderr
-    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05"],
-                       capture_output=True, text=True)
+    r = subprocess.run(base + [f"ckpt={ck}", "weight=-1"], capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "weight = -1: expected a number >= 0" in r.stderr
+    r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05",
+                               "weight=0.3"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "shape decoder: fitted on" in r.stdout
     from semkp.inference import read_checkpoint
-    from semkp.shape.fit import SHAPE_REFINE_GRID
+    from semkp.shape.fit import MISSING_HEATS, SHAPE_REFINE_GRID
     meta = read_checkpoint(ck)["hyper_parameters"]["meta"]
     assert meta["shape_decoder_fit"]["floor"] == 0.02
+    assert meta["shape_decoder"]["settings"]["weight"] == meta["shape_decoder_fit"]["weight"] == 0.3
+    assert list(meta["shape_decoder_fit"]["val_rmse_cm"]) == [f"w=0.3,missing={m:g}" for m in MISSING_HEATS]
     assert meta["shape_decoder"]["model"]["build_sigma"] == meta["shape_decoder_fit"]["build_sigma"] == 0.05
     # refine=true: the joint refinement's variance chosen on validation too, and stored
     by_tau = meta["shape_decoder_fit"]["val_rmse_cm_by_shape_refine"]
