@@ -103,10 +103,7 @@ class DecoderSettings:
         if self.heat_fit_peak not in PEAKS:
             raise SemkpError(f"shape decoder: heat_fit_peak = {self.heat_fit_peak!r}, expected one of {', '.join(PEAKS)}")
         if self.heat_fit_peak == "hole" and self.heat_fit > 0:
-            try:
-                check_support(self.support_ref, self.hole_support)
-            except SemkpError as e:
-                raise SemkpError(f"shape decoder: {str(e).removeprefix('heat fit: ')}") from None
+            check_support(self.support_ref, self.hole_support, who="shape decoder")
         return self
 
     def to_meta(self) -> dict:

@@ -95,13 +95,14 @@ def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str
         check_support(support_ref, hole_support)
 
 
-def check_support(support_ref, hole_support: float) -> None:
-    """SemkpError unless support_ref is a list of positive counts and hole_support in (0, 1]."""
+def check_support(support_ref, hole_support: float, who: str = "heat fit") -> None:
+    """SemkpError (its message starting with `who`) unless support_ref is a list of
+    positive counts and hole_support in (0, 1]."""
     if support_ref is None or not len(support_ref) or not all(float(c) > 0 for c in support_ref):
-        raise SemkpError(f"heat fit: peak 'hole' needs support_ref, each keypoint's reference "
+        raise SemkpError(f"{who}: peak 'hole' needs support_ref, each keypoint's reference "
                          f"count of points (> 0), got {support_ref!r}")
     if not 0 < hole_support <= 1:
-        raise SemkpError(f"heat fit: hole_support = {hole_support}, expected in (0, 1]")
+        raise SemkpError(f"{who}: hole_support = {hole_support}, expected in (0, 1]")
 
 
 def support_counts(points: torch.Tensor, X: torch.Tensor, radius: float = SUPPORT_RADIUS) -> torch.Tensor:
