@@ -29,6 +29,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 from semkp import io
 from semkp.augment import augment, check_config, compute_targets
 from semkp.augment.cloud_end import augment_cloud_end
+from semkp.augment.occlusion import augment_occlusion
 from semkp.errors import SemkpError
 from semkp.memory import keep_freed_memory
 from semkp.scan import CATTLE, KeypointSchema, Scan
@@ -158,6 +159,9 @@ class ScanDataset(Dataset):
         if self.train:
             rng = np.random.default_rng([self.seed, int(epoch), int(index)])
             scan, target = augment(scan, rng, self.aug, self.target, self.schema)
+            # a keypoint's main cameras dropped (aug.occlusion): its own stream too
+            scan, target = augment_occlusion(scan, target, np.random.default_rng(
+                [self.seed, int(epoch), int(index), 2]), self.aug)
             # where the cloud ends (aug.strays / aug.cut): a stream of its own, so these
             # parts on or off leave every other draw of the sample as it was
             scan, target = augment_cloud_end(scan, target, np.random.default_rng(

@@ -301,11 +301,12 @@ def test_aug_configs_share_one_shape(name):
         cfg = compose(config_name=name)
     from omegaconf import OmegaConf
     cfg = OmegaConf.to_container(cfg)
-    assert set(cfg) == set(A.PARTS) | set(A.CLOUD_END)
-    assert A.check_config(cfg) == {k: {**A.defaults()[k], **cfg[k]} for k in A.PARTS + A.CLOUD_END}
+    extra = A.CLOUD_END + A.OCCLUSION
+    assert set(cfg) == set(A.PARTS) | set(extra)
+    assert A.check_config(cfg) == {k: {**A.defaults()[k], **cfg[k]} for k in A.PARTS + extra}
     for part, node in cfg.items():
         assert set(node) == set(A.defaults()[part])
-        # the paper's parts: on in their own file and in all; the cloud-end parts: off
+        # the paper's parts: on in their own file and in all; the parts not the paper's: off
         assert node["enabled"] == (part in A.PARTS and (name == "all" or name == part))
     # the yaml holds the paper's values
     assert cfg["calibration"]["rotation_sigma"] == 0.03 and cfg["dropout"]["keep_prob"] == 0.95

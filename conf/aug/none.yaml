@@ -36,3 +36,13 @@ cut:                    # every point below (mean leg-top height - depth) remove
   enabled: false        # (keypoint points always kept)
   prob: 0.5             # share of the training samples cut
   depth: [0.0, 0.3]     # m, uniform
+# Not the paper's (semkp/augment/occlusion.py): a keypoint's main cameras dropped. The
+# paper's dropout (each camera alone, 5 %) drops both cameras that see a keypoint most in
+# ~0.25 % of the samples per keypoint; this part trains the network on such holes, the
+# robustness fault drop_keypoint's edit. Its own random stream: off, every other part
+# draws as before.
+occlusion:
+  enabled: false
+  prob: 0.5             # share of the training samples with one keypoint (uniform) occluded
+  cameras: [1, 2]       # k, uniform from this list: the k cameras holding most points near it
+  radius: 0.10          # m: "near" (robustness's affected radius)

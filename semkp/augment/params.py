@@ -24,6 +24,9 @@ PARTS = ("calibration", "dropout", "scale", "flip", "shear_sideway", "shear_forw
 #: Parts that are not the paper's: where the cloud ends (semkp.augment.cloud_end). They
 #: draw from their own random stream, so switching them on changes no other part's draw.
 CLOUD_END = ("strays", "cut")
+#: Not the paper's either: a keypoint's main cameras dropped (semkp.augment.occlusion),
+#: on a random stream of its own as well.
+OCCLUSION = ("occlusion",)
 
 
 
@@ -33,8 +36,8 @@ def _defaults() -> dict[str, dict]:
     from semkp.cli import CONF_DIR
     path = Path(CONF_DIR) / "aug" / "none.yaml"
     data = yaml.safe_load(path.read_text())
-    if set(data) != set(PARTS) | set(CLOUD_END):
-        raise SemkpError(f"expected the parts {list(PARTS + CLOUD_END)}", path)
+    if set(data) != set(PARTS) | set(CLOUD_END) | set(OCCLUSION):
+        raise SemkpError(f"expected the parts {list(PARTS + CLOUD_END + OCCLUSION)}", path)
     return data
 
 
@@ -126,14 +129,16 @@ def _part(cfg: Mapping | None, name: str) -> dict:
 def check_config(cfg: Mapping | None) -> dict[str, dict]:
     """Validate an aug config (see conf/aug/) and return it as plain dicts with defaults."""
     if cfg is not None:
-        unknown = set(cfg.keys()) - set(PARTS) - set(CLOUD_END)
+        unknown = set(cfg.keys()) - set(PARTS) - set(CLOUD_END) - set(OCCLUSION)
         if unknown:
-            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; expected {list(PARTS + CLOUD_END)}")
-    parts = {name: _part(cfg, name) for name in PARTS + CLOUD_END}
+            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; "
+                             f"expected {list(PARTS + CLOUD_END + OCCLUSION)}")
+    parts = {name: _part(cfg, name) for name in PARTS + CLOUD_END + OCCLUSION}
     checks = [("calibration", "rotation_sigma", 0, None), ("calibration", "translation_sigma", 0, None),
               ("dropout", "keep_prob", 0, 1), ("scale", "sigma", 0, None), ("flip", "prob", 0, 1),
               ("shear_sideway", "theta_sigma", 0, None), ("shear_forward", "theta_sigma", 0, None),
-              ("strays", "max_share", 0, 0.2), ("cut", "prob", 0, 1)]
+              ("strays", "max_share", 0, 0.2), ("cut", "prob", 0, 1),
+              ("occlusion", "prob", 0, 1), ("occlusion", "radius", 1e-3, None)]
     for name, key, lo, hi in checks:
         v = parts[name][key]
         if not isinstance(v, (int, float)) or v < lo or (hi is not None and v > hi):
@@ -143,6 +148,11 @@ def check_config(cfg: Mapping | None) -> dict[str, dict]:
     if (not isinstance(depth, (list, tuple)) or len(depth) != 2
             or not all(isinstance(d, (int, float)) for d in depth) or not 0 <= depth[0] <= depth[1]):
         raise SemkpError(f"aug.cut.depth = {depth!r}: expected [low, high] metres, 0 <= low <= high")
+    cams = parts["occlusion"]["cameras"]
+    if (not isinstance(cams, (list, tuple)) or not cams
+            or not all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in cams)):
+        raise SemkpError(f"aug.occlusion.cameras = {cams!r}: expected a non-empty list of "
+                         "camera counts >= 1, e.g. [1, 2]")
     return parts
 
 

@@ -18,6 +18,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from semkp.augment import AugmentParams, camera_affine, camera_rows
+from semkp.augment.occlusion import main_cameras
 from semkp.errors import SemkpError
 from semkp.scan import Scan
 
@@ -77,10 +78,8 @@ def neighbourhood_counts(scan: Scan, radius: float = AFFECTED_RADIUS
 def keypoint_cameras(scan: Scan, j: int, k: int, radius: float = AFFECTED_RADIUS) -> list[int]:
     """The k cameras holding the most points within `radius` of keypoint j (ties: the
     lower id); only cameras with at least one such point."""
-    ids, counts = neighbourhood_counts(scan, radius)
-    c = counts[j]
-    order = np.lexsort((ids, -c))  # most points first, then the lower id
-    return [int(ids[i]) for i in order[:k] if c[i] > 0]
+    # the one ranking, shared with training's occlusion augmentation
+    return main_cameras(scan.points, scan.camera, scan.keypoints[j], k, radius)
 
 
 def affected_by(scan: Scan, cameras: Sequence[int], radius: float = AFFECTED_RADIUS,
