@@ -10,7 +10,8 @@ Reads, per backbone b, arm a (all, all_occlusion) and seed s, what the measureme
     DIR/transfer_{b}_s{s}/raw/{b}_{a}_s{s}.npz
 and prints a markdown table per backbone and the criteria of the eighteenth
 (experiments/shape_decoder/preregistered_2026-12-23_occlusion.md). A seed missing any of
-its files is listed as missing, and the verdict is then "incomplete", not a pass or fail.
+its files is listed as missing, and the verdict is then "incomplete" unless a seed that is
+there already fails a criterion every seed must meet (2, and 3's count of worse sets).
 """
 from __future__ import annotations
 
@@ -74,8 +75,15 @@ def score(root: Path) -> None:
         if missing:
             print(f"- missing: {', '.join(missing)}")
         if len(done) < len(SEEDS):
-            print(f"- verdict: incomplete ({len(done)} of {len(SEEDS)} seeds)\n")
-            verdicts.append(None)
+            # criterion 2 and the per-seed worse count hold for each seed: one seed failing
+            # decides them, whatever the missing seeds would show
+            if done and not (c2 and worse_ok):
+                print(f"- 2. or 3.: NOT met at seed(s) {done} (each seed must meet them): "
+                      f"decided with {len(done)} of {len(SEEDS)} seeds\n")
+                verdicts.append(False)
+            else:
+                print(f"- verdict: incomplete ({len(done)} of {len(SEEDS)} seeds)\n")
+                verdicts.append(None)
             continue
         mean = lambda a, k: float(np.mean([runs[a, s][k] for s in SEEDS]))
         c1 = mean("all_occlusion", "test") <= mean("all", "test") + 0.05
@@ -86,7 +94,7 @@ def score(root: Path) -> None:
         print(f"- 3. mean OOD {mean('all', 'ood'):.3f} -> {mean('all_occlusion', 'ood'):.3f} cm (not higher), "
               f"at most 2 sets worse per seed: {'met' if c3 else 'NOT met'}\n")
         verdicts.append(c1 and c2 and c3)
-    final = ("incomplete" if None in verdicts else "adopt" if all(verdicts) else "not adopted")
+    final = ("not adopted" if False in verdicts else "incomplete" if None in verdicts else "adopt")
     print(f"**The eighteenth: {final}.**")
 
 
