@@ -32,15 +32,26 @@ from semkp.augment.transforms import camera_rows
 from semkp.scan import Scan
 
 
+def camera_counts(points: np.ndarray, camera: np.ndarray, centre: np.ndarray, radius: float,
+                  ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(ids (C,) the cameras, sorted: np.unique(camera) unless given; counts (C,) int64:
+    each one's points of `points` (n, 3) within `radius` (m) of `centre` (3,))."""
+    ids = np.unique(camera) if ids is None else ids
+    near = ((points - np.asarray(centre, dtype=points.dtype)) ** 2).sum(1) <= radius * radius
+    return ids, np.bincount(camera_rows(ids, camera)[near], minlength=ids.size)[:ids.size]
+
+
+def rank_cameras(ids: np.ndarray, counts: np.ndarray, k: int) -> list[int]:
+    """The k ids of the highest counts, most first (ties: the lower id); only counts > 0."""
+    order = np.lexsort((ids, -counts))  # most points first, then the lower id
+    return [int(ids[i]) for i in order[:k] if counts[i] > 0]
+
+
 def main_cameras(points: np.ndarray, camera: np.ndarray, centre: np.ndarray, k: int,
                  radius: float) -> list[int]:
     """The k cameras holding the most of `points` (n, 3) within `radius` (m) of `centre`
     (3,), most first (ties: the lower id); only cameras with at least one such point."""
-    ids = np.unique(camera)
-    near = ((points - np.asarray(centre, dtype=points.dtype)) ** 2).sum(1) <= radius * radius
-    counts = np.bincount(camera_rows(ids, camera)[near], minlength=ids.size)[:ids.size]
-    order = np.lexsort((ids, -counts))  # most points first, then the lower id
-    return [int(ids[i]) for i in order[:k] if counts[i] > 0]
+    return rank_cameras(*camera_counts(points, camera, centre, radius), k)
 
 
 def draw_occlusion(scan: Scan, rng: np.random.Generator, part: Mapping
@@ -51,8 +62,9 @@ def draw_occlusion(scan: Scan, rng: np.random.Generator, part: Mapping
         return None
     j = int(rng.integers(scan.m))
     k = int(rng.choice(np.asarray(part["cameras"], dtype=np.int64)))
-    ids = main_cameras(scan.points, scan.camera, scan.keypoints[j], k, float(part["radius"]))
-    if not ids or len(ids) >= np.unique(scan.camera).size:
+    present, counts = camera_counts(scan.points, scan.camera, scan.keypoints[j], float(part["radius"]))
+    ids = rank_cameras(present, counts, k)
+    if not ids or len(ids) >= present.size:
         return None  # never drop every camera
     return j, ids
 

@@ -27,6 +27,8 @@ CLOUD_END = ("strays", "cut")
 #: Not the paper's either: a keypoint's main cameras dropped (semkp.augment.occlusion),
 #: on a random stream of its own as well.
 OCCLUSION = ("occlusion",)
+#: Every part of an aug config: the keys of conf/aug/none.yaml.
+ALL_PARTS = PARTS + CLOUD_END + OCCLUSION
 
 
 
@@ -36,8 +38,8 @@ def _defaults() -> dict[str, dict]:
     from semkp.cli import CONF_DIR
     path = Path(CONF_DIR) / "aug" / "none.yaml"
     data = yaml.safe_load(path.read_text())
-    if set(data) != set(PARTS) | set(CLOUD_END) | set(OCCLUSION):
-        raise SemkpError(f"expected the parts {list(PARTS + CLOUD_END + OCCLUSION)}", path)
+    if set(data) != set(ALL_PARTS):
+        raise SemkpError(f"expected the parts {list(ALL_PARTS)}", path)
     return data
 
 
@@ -129,11 +131,10 @@ def _part(cfg: Mapping | None, name: str) -> dict:
 def check_config(cfg: Mapping | None) -> dict[str, dict]:
     """Validate an aug config (see conf/aug/) and return it as plain dicts with defaults."""
     if cfg is not None:
-        unknown = set(cfg.keys()) - set(PARTS) - set(CLOUD_END) - set(OCCLUSION)
+        unknown = set(cfg.keys()) - set(ALL_PARTS)
         if unknown:
-            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; "
-                             f"expected {list(PARTS + CLOUD_END + OCCLUSION)}")
-    parts = {name: _part(cfg, name) for name in PARTS + CLOUD_END + OCCLUSION}
+            raise SemkpError(f"aug: unknown part(s) {sorted(unknown)}; expected {list(ALL_PARTS)}")
+    parts = {name: _part(cfg, name) for name in ALL_PARTS}
     checks = [("calibration", "rotation_sigma", 0, None), ("calibration", "translation_sigma", 0, None),
               ("dropout", "keep_prob", 0, 1), ("scale", "sigma", 0, None), ("flip", "prob", 0, 1),
               ("shear_sideway", "theta_sigma", 0, None), ("shear_forward", "theta_sigma", 0, None),

@@ -46,7 +46,7 @@ from typing import Mapping
 import numpy as np
 
 # Re-exported: semkp.augment stays the one import for callers.
-from semkp.augment.params import (CLOUD_END, OCCLUSION, PARTS, AugmentParams, check_config, defaults,
+from semkp.augment.params import (CLOUD_END, PARTS, AugmentParams, check_config, defaults,
                                   sample_params)
 from semkp.augment.transforms import _affine_rows, _linear, camera_affine, camera_rows, target_update
 from semkp.errors import SemkpError

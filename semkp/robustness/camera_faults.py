@@ -18,7 +18,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from semkp.augment import AugmentParams, camera_affine, camera_rows
-from semkp.augment.occlusion import main_cameras
+from semkp.augment.occlusion import camera_counts, main_cameras
 from semkp.errors import SemkpError
 from semkp.scan import Scan
 
@@ -67,11 +67,9 @@ def neighbourhood_counts(scan: Scan, radius: float = AFFECTED_RADIUS
 
     Returns (ids (C,) the scan's camera ids sorted, counts (m, C) int64)."""
     ids = np.unique(scan.camera)
-    d2 = ((scan.points[None, :, :] - scan.keypoints[:, None, :]) ** 2).sum(-1)  # (m, n)
-    near = d2 <= radius * radius
-    row = camera_rows(ids, scan.camera)                                        # (n,)
-    counts = np.stack([np.bincount(row[near[j]], minlength=ids.size)[:ids.size]
-                       for j in range(scan.m)])  # loop over the m keypoints
+    # training's occlusion augmentation counts with the same rule (camera_counts)
+    counts = np.stack([camera_counts(scan.points, scan.camera, c, radius, ids)[1]
+                       for c in scan.keypoints])  # loop over the m keypoints
     return ids, counts
 
 
