@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.shape.heat_fit import HOLE_SUPPORT, PEAKS, check_support, fit_keypoints
+from semkp.shape.heat_fit import HOLE_SUPPORT, PEAKS, check_share, check_support, fit_keypoints
 from semkp.shape.model import ShapeModel
 
 #: Bumped whenever a change makes the decoder return other keypoints for the same heat
@@ -80,12 +80,16 @@ class DecoderSettings:
                                    # joint refinement
     heat_fit_peak: str = "local"   # the heat fit reads heats against the hottest point
                                    # near the start ("local"), with the peak free ("free"),
-                                   # or free only where a keypoint lost its support ("hole")
+                                   # free only where a keypoint lost its support ("hole"),
+                                   # or both fits blended ("blend", by heat_fit_share)
     support_ref: list | None = None  # peak "hole": each keypoint's reference count of points
                                      # within heat_fit.SUPPORT_RADIUS (the median over the
                                      # clean validation scans; semkp.shape.fit)
     hole_support: float = HOLE_SUPPORT  # peak "hole": a keypoint is in a hole below this
                                         # share of its reference (over the scan's median)
+    heat_fit_share: float = 0.0    # peak "blend": the free-peak fit's share of each keypoint,
+                                   # (1 - share) x_local + share x_free (semkp.shape.fit
+                                   # chooses it on the clean validation scans)
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -104,6 +108,7 @@ class DecoderSettings:
             raise SemkpError(f"shape decoder: heat_fit_peak = {self.heat_fit_peak!r}, expected one of {', '.join(PEAKS)}")
         if self.heat_fit_peak == "hole" and self.heat_fit > 0:
             check_support(self.support_ref, self.hole_support, who="shape decoder")
+        check_share(self.heat_fit_share, who="shape decoder")
         return self
 
     def to_meta(self) -> dict:
@@ -327,19 +332,19 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
         return search(cands, model, settings)
     d = search(cands, model, replace(settings, shape_refine=0.0))
     X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak,
-                     settings.support_ref, settings.hole_support)
+                     settings.support_ref, settings.hole_support, settings.heat_fit_share)
     return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine)))
 
 
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
                  placed: np.ndarray, radius: float, peak: str = "local", support_ref=None,
-                 hole_support: float = HOLE_SUPPORT) -> np.ndarray:
+                 hole_support: float = HOLE_SUPPORT, share: float = 0.0) -> np.ndarray:
     """The searched keypoints (m, 3) metres, each fitted to its heat within `radius`
-    (semkp.shape.heat_fit; peak, support_ref and hole_support as it takes them) but a
-    placed one (it has no heat to fit) -> (m, 3)."""
+    (semkp.shape.heat_fit; peak, support_ref, hole_support and share as it takes them)
+    but a placed one (it has no heat to fit) -> (m, 3)."""
     start = torch.from_numpy(np.asarray(keypoints, np.float64))[None]
     X = fit_keypoints(heat[None], points[None], start, float(radius), peak=peak,
-                      support_ref=support_ref, hole_support=hole_support)[0].numpy()
+                      support_ref=support_ref, hole_support=hole_support, share=share)[0].numpy()
     return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
 
 

@@ -55,6 +55,12 @@ SHAPE_REFINE_GRID = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 #: of the best validation RMSE. 0 is off. On two models' validation scans 0.15-0.25 m
 #: did best, 0.1 gained two thirds of that (experiments/heat_fit/).
 HEAT_FIT_GRID = (0.0, 0.1, 0.15, 0.2, 0.25, 0.3)
+#: Shares of the free-peak fit tried on validation with the peak "blend" (DecoderSettings.
+#: heat_fit_share: x = (1 - share) x_local + share x_free), at the radius chosen with the
+#: local fit: the lowest clean validation RMSE (ties: the smaller share). On two models'
+#: validation scans 0.5 (KPConv) and 0.25 (PointNet++) were lowest
+#: (experiments/heat_fit/README.md, "The two fits blended").
+SHARE_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: The shape model's build widening by default (ShapeModel.fit's build_sigma): the sd of
 #: the per-axis scale the network is trained to expect (aug=all's scale.sigma), so the
 #: prior charges a wider, deeper or longer animal no more than that augmentation says.
@@ -116,7 +122,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     base: DecoderSettings | None = None, floor: float | None = None,
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
                     tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINE_GRID,
-                    build_sigma: float = BUILD_SIGMA, heat_fits: Sequence[float] = HEAT_FIT_GRID):
+                    build_sigma: float = BUILD_SIGMA, heat_fits: Sequence[float] = HEAT_FIT_GRID,
+                    share_grid: Sequence[float] = SHARE_GRID):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -128,8 +135,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     weakest weight whose validation RMSE is within `tolerance` of the best, with the
     cheapest placement that stays within it; at those, the smallest `shape_refine`
     within `tolerance` of its best; at that, the smallest of `heat_fits` (the heat fit's
-    radius) within `tolerance` of its best (with the peak "hole": at the local peak, then
-    each keypoint's reference support at that radius). `build_sigma` widens the shape model's covariance by a
+    radius) within `tolerance` of its best (with the peaks "hole" and "blend": at the
+    local peak, then each keypoint's reference support at that radius, or the share of
+    the free-peak fit of SHARE_GRID with the lowest validation RMSE). `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
@@ -173,7 +181,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
     # the radius with the peak mode asked for, but "hole" with the local peak: its
     # reference counts are read at the chosen radius, so they come after it
-    peak = "local" if base.heat_fit_peak == "hole" else base.heat_fit_peak
+    peak = "local" if base.heat_fit_peak in ("hole", "blend") else base.heat_fit_peak
     by_radius, fitted = {}, {}
     for radius in heat_fits:
         fitted[float(radius)] = X = np.stack([
@@ -193,6 +201,17 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
         X = np.stack([fit_searched(h, p, d.keypoints, d.placed, radius, "hole", settings.support_ref,
                                    settings.hole_support) for (h, p), d in zip(clouds, searched[chosen])])
         hole_rmse = rmse_cm(model.map_refine(X, tau), truth)
+    by_share = None
+    if base.heat_fit_peak == "blend" and radius > 0:
+        # both fits once (fit_keypoints blends only where the free fit succeeds: share 1
+        # of the blend is the free fit there, the local one elsewhere), each share a mix
+        free = np.stack([fit_searched(h, p, d.keypoints, d.placed, radius, "blend", share=1.0)
+                         for (h, p), d in zip(clouds, searched[chosen])])
+        local = fitted[radius]
+        by_share = {float(a): rmse_cm(model.map_refine((1.0 - a) * local + a * free, tau), truth)
+                    for a in share_grid}
+        best_share = min(by_share.values())
+        settings = replace(settings, heat_fit_share=min(a for a, v in by_share.items() if v == best_share))
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
@@ -204,6 +223,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     if hole_rmse is not None:
         report.update(support_ref=settings.support_ref, hole_support=settings.hole_support,
                       val_rmse_cm_hole=hole_rmse)
+    if by_share is not None:
+        report.update(val_rmse_cm_by_share={f"{a:g}": v for a, v in by_share.items()},
+                      heat_fit_share=settings.heat_fit_share)
     return model, settings, report
 
 

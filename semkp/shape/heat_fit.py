@@ -35,7 +35,10 @@ keypoint and pulled towards the nearer rim otherwise. With the peak height free
 (peak "free", _free_peak) the fit is exact in a hole off the keypoint too, but on a
 complete heat the local peak is the better anchor; peak "hole" uses the free peak only
 where the keypoint has lost its support (hole_mask: few points around the adopted fit's
-keypoint, against the checkpoint's reference and the scan's own density).
+keypoint, against the checkpoint's reference and the scan's own density); peak "blend"
+takes both fits, (1 - share) x_local + share x_free: their errors differ (the local one
+pulled to a hole's rim, the free one looser on a complete heat), so where they are about
+equally large their mean beats either (the share is chosen on validation scans).
 
 Measured on validation scans only (experiments/heat_fit/): see docs/shape.md.
 """
@@ -66,9 +69,9 @@ RATIO_EPS = 1e-4
 #: ~1500 of 20000 points; the cap bounds memory for dense clouds).
 MAX_POINTS = 4096
 #: How the heats are read: against the hottest point near the start ("local"), with the
-#: peak height free (_free_peak), or free only where the keypoint has lost its support
-#: ("hole": hole_mask).
-PEAKS = ("local", "free", "hole")
+#: peak height free (_free_peak), free only where the keypoint has lost its support
+#: ("hole": hole_mask), or both fits blended ("blend": share of the free one).
+PEAKS = ("local", "free", "hole", "blend")
 #: Metres: a keypoint's support is the number of input points within this of it. 8 cm
 #: told an occluded keypoint (its two main cameras dropped) from a clean one best of 3,
 #: 5 and 8 cm on two models' validation scans (AUROC 0.93 / 0.92, normalised per
@@ -81,7 +84,7 @@ HOLE_SUPPORT = 0.5
 
 
 def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str = "local",
-              support_ref=None, hole_support: float = HOLE_SUPPORT) -> None:
+              support_ref=None, hole_support: float = HOLE_SUPPORT, share: float = 0.0) -> None:
     """SemkpError for knobs the fit cannot use (radius 0 means the fit is off)."""
     if not radius >= 0:
         raise SemkpError(f"heat fit: radius = {radius}, expected >= 0 metres (0: off)")
@@ -93,6 +96,19 @@ def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str
         raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
     if peak == "hole" and radius > 0:
         check_support(support_ref, hole_support)
+    check_share(share)
+
+
+def check_share(share, who: str = "heat fit") -> float:
+    """share as a float; SemkpError (its message starting with `who`) unless in [0, 1]."""
+    try:
+        v = float(share)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not 0.0 <= v <= 1.0:
+        raise SemkpError(f"{who}: share = {share!r}, expected the free fit's share in [0, 1] "
+                         "(peak 'blend')")
+    return v
 
 
 def check_support(support_ref, hole_support: float, who: str = "heat fit") -> None:
@@ -128,14 +144,16 @@ def hole_mask(support: torch.Tensor, support_ref, hole_support: float = HOLE_SUP
 def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
                   radius: float, min_relative: float = MIN_RELATIVE,
                   robust_scale: float = ROBUST_SCALE, peak: str = "local",
-                  support_ref=None, hole_support: float = HOLE_SUPPORT) -> torch.Tensor:
+                  support_ref=None, hole_support: float = HOLE_SUPPORT,
+                  share: float = 0.0) -> torch.Tensor:
     """heat (B, n, m), points (B, n, 3), start (B, m, 3) metres -> (B, m, 3) metres,
     each keypoint fitted to its heat around its start (module docstring). radius 0:
     the start, unchanged. peak "local": the heats are read against the hottest point
     near the start; "free": the peak height is a free unknown (_free_peak); "hole":
     local, but free where the local fit's keypoint has lost its support (hole_mask, with
-    support_ref (m,) the reference counts and hole_support the threshold)."""
-    check_fit(radius, min_relative, robust_scale, peak, support_ref, hole_support)
+    support_ref (m,) the reference counts and hole_support the threshold); "blend":
+    (1 - share) * local + share * free, the local fit where the free one failed."""
+    check_fit(radius, min_relative, robust_scale, peak, support_ref, hole_support, share)
     if radius == 0:
         return start.clone()
     B, n, m = heat.shape
@@ -197,6 +215,9 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
         out = local
     elif peak == "free":
         out = free
+    elif peak == "blend":
+        a = float(share)
+        out = torch.where(free_ok.unsqueeze(-1), (1.0 - a) * local + a * free, local)
     else:  # the free peak only where the local fit's keypoint has few points around it
         hole = hole_mask(support_counts(p, local), support_ref, hole_support) & free_ok
         out = torch.where(hole.unsqueeze(-1), free, local)

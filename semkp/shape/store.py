@@ -62,10 +62,15 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak), build_sigma {model.build_sigma:g}; "
+            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak{_share(settings)}), build_sigma {model.build_sigma:g}; "
             f"validation RMSE {report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}, "
             f"by heat_fit {report['val_rmse_cm_by_heat_fit']}; floor {model.floor:.4f}; "
             f"written to {predictor.path}")
+
+
+def _share(settings) -> str:
+    """', free share S' for the peak 'blend' (its chosen share), else ''."""
+    return f", free share {settings.heat_fit_share:g}" if settings.heat_fit_peak == "blend" else ""
 
 
 def rewrite_bundle(path: Path, updates: dict, log: Callable = print) -> None:
