@@ -149,6 +149,29 @@ def test_the_peak_hole_takes_the_free_fit_only_where_a_keypoint_lost_its_support
     assert torch.equal(sparse, local)
 
 
+def test_the_peak_blend_is_the_share_weighted_mean_of_the_two_fits():
+    """The hole scene above: share 0 is the local fit, share 1 the free one (its exact
+    answer in the hole), 0.25 the point a quarter of the way from the one to the other,
+    for every keypoint."""
+    g = np.arange(-60, 61) * 0.007
+    xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + [0.013, -0.021]
+    full = tilted(xy)
+    shift = lambda uv: tilted(np.array([uv]))[0] - tilted(np.zeros((1, 2)))[0]
+    other = FLAT_KEY + shift([-0.25, 0.1])
+    pts = full[np.linalg.norm(full - (FLAT_KEY + shift([0.03, 0.0])), axis=1) > 0.07]
+    heat = np.stack([rbf(pts, FLAT_KEY, 0.2), rbf(pts, other, 0.2)], 1)
+    start = np.stack([FLAT_KEY + shift([0.02, 0.01]), other + shift([0.01, -0.01])])
+    h, p, x0 = as_torch(heat, pts, start)
+    local = fit_keypoints(h, p, x0, radius=0.2)[0]
+    free = fit_keypoints(h, p, x0, radius=0.2, peak="free")[0]
+    blend = lambda a: fit_keypoints(h, p, x0, radius=0.2, peak="blend", share=a)[0]
+    assert torch.equal(blend(0.0), local) and torch.allclose(blend(1.0), free, atol=1e-12)
+    assert torch.allclose(blend(0.25), 0.75 * local + 0.25 * free, atol=1e-12)
+    hole = np.linalg.norm(local[0].numpy() - free[0].numpy())
+    assert hole > 5e-4 and np.linalg.norm(blend(0.25)[0].numpy() - local[0].numpy()) == pytest.approx(hole / 4)
+    assert np.linalg.norm(free[0].numpy() - FLAT_KEY) < 1e-6
+
+
 def test_on_a_curved_surface_the_fit_stays_within_its_tangent_plane_error():
     """A sphere of 0.5 m radius (tighter than a leg top's flank), started on it 3 cm off:
     the keypoint found to a millimetre (the tangent plane at the start lies 0.9 mm off
@@ -230,6 +253,10 @@ def test_bad_knobs_are_refused_with_their_name(kw, message):
     with pytest.raises(SemkpError, match="^shape decoder: peak 'hole' needs support_ref"):
         DecoderSettings(heat_fit=0.2, heat_fit_peak="hole").check()
     DecoderSettings(heat_fit=0.0, heat_fit_peak="hole").check()   # the fit off: nothing to read
+    with pytest.raises(SemkpError, match=r"^heat fit: share = 1.5, expected the free fit's share in \[0, 1\]"):
+        fit_keypoints(h, p, x0, radius=0.2, peak="blend", share=1.5)
+    with pytest.raises(SemkpError, match=r"^shape decoder: share = -0.1, expected"):
+        DecoderSettings(heat_fit=0.2, heat_fit_peak="blend", heat_fit_share=-0.1).check()
 
 
 def test_the_shape_decoder_fits_the_searched_keypoints():

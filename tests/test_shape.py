@@ -376,6 +376,38 @@ def test_choose_settings_with_the_peak_hole_stores_each_keypoints_reference_supp
     assert np.isfinite(decoded.keypoints).all()
 
 
+def test_choose_settings_with_the_peak_blend_takes_the_share_with_the_lowest_validation_rmse():
+    """The radius is chosen as with the local peak; then every share of the grid is scored
+    on the blend of the two fits (recomputed here by hand), the lowest one kept, and the
+    stored settings decode with it (and survive the checkpoint's meta)."""
+    from semkp.shape.decode import fit_searched
+    from semkp.shape.fit import rmse_cm
+    scans = [cloud_with_heat(decoy_heat=0.0, seed=s)[:2] + (COW,) for s in range(3)]
+    kw = dict(weights=(0.1,), missing_heats=(0.05,), shape_refines=(0.0, 1e-3), heat_fits=(0.0, 0.1, 0.2))
+    _, local, local_report = choose_settings(herd(), PERM, scans, **kw)
+    model, blend, report = choose_settings(herd(), PERM, scans, base=DecoderSettings(heat_fit_peak="blend"),
+                                           share_grid=(0.0, 0.5, 1.0), **kw)
+    assert blend.heat_fit == local.heat_fit > 0 and blend.shape_refine == local.shape_refine
+    assert report["val_rmse_cm_by_heat_fit"] == local_report["val_rmse_cm_by_heat_fit"]
+    s0 = replace(blend, shape_refine=0.0, heat_fit=0.0)
+    truth = np.stack([k for _, _, k in scans])
+    by_hand = {}
+    for a in (0.0, 0.5, 1.0):
+        X = []
+        for h, p, _ in scans:
+            d = search(find_candidates(h, p, s0), model, s0)
+            lo = fit_searched(h, p, d.keypoints, d.placed, blend.heat_fit)
+            fr = fit_searched(h, p, d.keypoints, d.placed, blend.heat_fit, "blend", share=1.0)
+            X.append((1 - a) * lo + a * fr)
+        by_hand[a] = rmse_cm(model.map_refine(np.stack(X), blend.shape_refine), truth)
+    assert {float(k): v for k, v in report["val_rmse_cm_by_share"].items()} == pytest.approx(by_hand)
+    assert by_hand[0.0] == pytest.approx(local_report["val_rmse_cm_by_heat_fit"][f"{local.heat_fit:g}"])
+    assert blend.heat_fit_share == report["heat_fit_share"] == min(by_hand, key=lambda a: (by_hand[a], a))
+    assert blend.heat_fit_peak == "blend" and "heat_fit_share" not in local_report
+    assert DecoderSettings.from_meta(blend.to_meta()) == blend
+    assert np.isfinite(decode_scan(scans[0][0], scans[0][1], model, blend).keypoints).all()
+
+
 def test_decoder_meta_round_trip_and_method_resolution(model):
     dec = ShapeDecoder(model, DecoderSettings(weight=0.3))
     back = ShapeDecoder.from_meta(json.loads(json.dumps(dec.to_meta())))
