@@ -75,12 +75,17 @@ class KeypointModule(L.LightningModule):
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
-                 shape_refine: bool, shape_fit: bool, shape_build_sigma: float, meta: dict | None = None):
+                 shape_refine: bool, shape_fit: bool, shape_build_sigma: float, meta: dict | None = None,
+                 shape_fit_peak: str = "local"):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
+        # shape_fit_peak has a default: checkpoints saved before it existed load without it.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
             raise SemkpError(f"model.scheduler_interval = {scheduler_interval!r}: expected "
                              "epoch or step")
+        from semkp.shape.heat_fit import PEAKS
+        if shape_fit_peak not in PEAKS:   # refused now, not when the decoder is fitted after training
+            raise SemkpError(f"model.shape_fit_peak = {shape_fit_peak!r}: expected one of {', '.join(PEAKS)}")
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
         keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]
@@ -230,11 +235,13 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
+        from semkp.shape.decode import DecoderSettings
         from semkp.shape.fit import configurations_of, fit_decoder
         from semkp.shape.model import check_build_sigma
         try:
+            base = DecoderSettings(heat_fit_peak=str(self.hparams.get("shape_fit_peak", "local")))
             decoder, report = fit_decoder(self.net, configurations_of(files["train"]), dm.eval_loader("val"),
-                                          dm.schema.flip_permutation, self.device,
+                                          dm.schema.flip_permutation, self.device, base=base,
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine),
                                           heat_fit=bool(self.hparams.shape_fit),

@@ -540,3 +540,32 @@ def tiny_ckpt(tmp_path_factory):
     sys.path.insert(0, str(Path(__file__).parent))
     from test_predict import make_tiny_checkpoint
     return make_tiny_checkpoint(tmp_path_factory)
+
+
+def test_training_fits_the_decoder_with_the_heat_fit_peak_it_is_given(tmp_path, tiny_ckpt):
+    """model.shape_fit_peak=blend: the decoder fitted after training reads the heats that
+    way (and chooses its share wherever it chose a radius); a peak it does not know is
+    refused when the model is built, before any epoch."""
+    from hydra import compose, initialize_config_dir
+    from semkp.cli import CONF_DIR
+    from semkp.inference import read_checkpoint
+    from semkp.train import train
+    from tests.test_predict import TINY_TRAIN
+
+    def cfg(out, peak):
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            return compose("train", overrides=[*TINY_TRAIN, f"data.source.cache_dir={tiny_ckpt['cache']}",
+                                               f"paths.output_dir={out}", f"model.shape_fit_peak={peak}",
+                                               "trainer.max_epochs=1"])
+    train(cfg(tmp_path / "blend", "blend"))
+    best = sorted((tmp_path / "blend" / "checkpoints").glob("epoch_*.ckpt"))[0]
+    meta = read_checkpoint(best)["hyper_parameters"]["meta"]
+    settings, fit = meta["shape_decoder"]["settings"], meta["shape_decoder_fit"]
+    assert settings["heat_fit_peak"] == fit["heat_fit_peak"] == "blend"
+    if settings["heat_fit"] > 0:
+        assert settings["heat_fit_share"] == fit["heat_fit_share"] and len(fit["val_rmse_cm_by_share"]) == 5
+    else:
+        assert "val_rmse_cm_by_share" not in fit
+    with pytest.raises(SemkpError, match=r"model.shape_fit_peak = 'top': expected one of local, free, hole, blend"):
+        train(cfg(tmp_path / "bad", "top"))
+    assert not list((tmp_path / "bad").glob("checkpoints/*.ckpt"))
