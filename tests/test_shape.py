@@ -474,6 +474,12 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     assert info["shape_refine_m2"] == fit["shape_refine"] == p.decoder.settings.shape_refine
     assert info["heat_fit_m"] == fit["heat_fit"] == p.decoder.settings.heat_fit
     assert info["heat_fit_peak"] == ("local" if info["heat_fit_m"] else None)   # the default peak
+    assert info["heat_fit_share"] is None   # only with the peak "blend"
+    q = load_model(tiny_ckpt["ckpt"])
+    q.decoder.settings = replace(q.decoder.settings, heat_fit=0.2, heat_fit_peak="blend", heat_fit_share=0.25)
+    assert (q.heat_fit_peak, q.heat_fit_share) == ("blend", 0.25)
+    q.decoder.settings = replace(q.decoder.settings, heat_fit=0.0)
+    assert (q.heat_fit_peak, q.heat_fit_share) == (None, None)   # the fit off: nothing read
     # shape_refine= over the stored value: the same heat, the keypoints moved together
     other_tau = 0.005 if fit["shape_refine"] < 0.005 else 0.001
     refined_out = tmp_path / "refine"

@@ -315,7 +315,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         "checkpoint": str(predictor.path), "title": title, "n_scans": len(rows),
         "failed": failed, "method": method, "radius_m": float(radius),
         "shape_refine_m2": predictor.shape_refine, "heat_fit_m": predictor.heat_fit,
-        "heat_fit_peak": predictor.heat_fit_peak,
+        "heat_fit_peak": predictor.heat_fit_peak, "heat_fit_share": predictor.heat_fit_share,
         "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
         "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
         "scan_flags": scan_flags(per_scan_rmse, conf, plaus, shape_d2=d2),

@@ -150,10 +150,11 @@ class ScanPrediction:
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
                     threshold: float, ckpt: Path | None, threshold_source: str = "given",
                     shape_refine: float | None = None, heat_fit: float | None = None,
-                    heat_fit_peak: str | None = None) -> dict:
+                    heat_fit_peak: str | None = None, heat_fit_share: float | None = None) -> dict:
     """One scan's JSON. `shape_refine` (m^2): the shape decoder's joint refinement,
-    `heat_fit` (m): its heat fit's radius, and `heat_fit_peak`: how that fit read the
-    heats (semkp.shape.heat_fit), written when the keypoints are the decoder's."""
+    `heat_fit` (m): its heat fit's radius, `heat_fit_peak`: how that fit read the heats
+    (semkp.shape.heat_fit) and `heat_fit_share` the free fit's share with the peak
+    "blend", written when the keypoints are the decoder's."""
     kps = []
     for j, name in enumerate(schema.names):
         c = float(p.confidence[j])
@@ -172,6 +173,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "shape_refine_m2": float(shape_refine) if p.method == "shape" and shape_refine is not None else None,
             "heat_fit_m": float(heat_fit) if p.method == "shape" and heat_fit is not None else None,
             "heat_fit_peak": heat_fit_peak if p.method == "shape" and heat_fit else None,
+            "heat_fit_share": heat_fit_share if p.method == "shape" and heat_fit else None,
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
             "low_confidence_threshold": float(threshold),
@@ -328,7 +330,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                              tta_mirror=tta_mirror)
             info = prediction_json(p, predictor.schema, method, radius, threshold,
                                    predictor.path, source, predictor.shape_refine, predictor.heat_fit,
-                                   predictor.heat_fit_peak)
+                                   predictor.heat_fit_peak, predictor.heat_fit_share)
             write_prediction(out_dir, p, predictor.schema, info, png)
         except SemkpError as e:
             summary.failed.append((str(e.path or f), str(e)))

@@ -177,6 +177,14 @@ class Predictor:
             return None
         return self.decoder.settings.heat_fit_peak
 
+    @property
+    def heat_fit_share(self) -> float | None:
+        """The free fit's share of each keypoint where the heat fit runs with the peak
+        "blend"; None otherwise."""
+        if self.heat_fit_peak != "blend":
+            return None
+        return float(self.decoder.settings.heat_fit_share)
+
     def set_shape_refine(self, value) -> None:
         """A command's `shape_refine=` (m^2, the shape decoder's joint refinement,
         semkp.shape.DecoderSettings) over the checkpoint's stored value; None keeps it.

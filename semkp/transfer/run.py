@@ -215,7 +215,8 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
                                        "shape_decoder_fit": predictor.meta.get("shape_decoder_fit"),
                                        "shape_refine_m2": predictor.shape_refine,
                                        "heat_fit_m": predictor.heat_fit,
-                                       "heat_fit_peak": predictor.heat_fit_peak})
+                                       "heat_fit_peak": predictor.heat_fit_peak,
+                                       "heat_fit_share": predictor.heat_fit_share})
         results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
     add_pooled(results, raw_all, chosen)
