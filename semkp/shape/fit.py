@@ -179,8 +179,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     by_tau = {float(t): rmse_cm(model.map_refine(searched_X, float(t)), truth) for t in shape_refines}
     best_tau = min(by_tau.values())
     tau = min(t for t, r in by_tau.items() if r <= best_tau * (1.0 + tolerance))
-    # the radius with the peak mode asked for, but "hole" with the local peak: its
-    # reference counts are read at the chosen radius, so they come after it
+    # the radius with the peak mode asked for, but "hole" and "blend" with the local peak:
+    # the reference counts and the share are read at the chosen radius, so come after it
     peak = "local" if base.heat_fit_peak in ("hole", "blend") else base.heat_fit_peak
     by_radius, fitted = {}, {}
     for radius in heat_fits:
