@@ -75,10 +75,9 @@ class KeypointModule(L.LightningModule):
                  keypoint_names: Sequence[str], image_every_n_epochs: int,
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
-                 shape_refine: bool, shape_fit: bool, shape_build_sigma: float, meta: dict | None = None,
-                 shape_fit_peak: str = "local"):
+                 shape_refine: bool, shape_fit: bool, shape_build_sigma: float, shape_fit_peak: str,
+                 meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
-        # shape_fit_peak has a default: checkpoints saved before it existed load without it.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
             raise SemkpError(f"model.scheduler_interval = {scheduler_interval!r}: expected "
@@ -239,7 +238,7 @@ class KeypointModule(L.LightningModule):
         from semkp.shape.fit import configurations_of, fit_decoder
         from semkp.shape.model import check_build_sigma
         try:
-            base = DecoderSettings(heat_fit_peak=str(self.hparams.get("shape_fit_peak", "local")))
+            base = DecoderSettings(heat_fit_peak=str(self.hparams.shape_fit_peak))
             decoder, report = fit_decoder(self.net, configurations_of(files["train"]), dm.eval_loader("val"),
                                           dm.schema.flip_permutation, self.device, base=base,
                                           mirror=self._test_perm is not None,
