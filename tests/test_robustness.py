@@ -335,6 +335,21 @@ def _train_cfg(*overrides):
         return compose("train", overrides=list(overrides), return_hydra_config=True)
 
 
+def test_the_report_label_names_every_aug_file_outside_hydra():
+    """A config composed without a Hydra job (a test, a notebook) is labelled by the
+    conf/aug file its enabled parts match, for every file of the group; a mix that no
+    file holds by its parts."""
+    from semkp.robustness.command import _choice
+    for path in sorted((Path(CONF_DIR) / "aug").glob("*.yaml")):
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            cfg = compose("train", overrides=[f"aug={path.stem}"])
+        assert _choice(cfg, "aug") == path.stem, path.name
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=["aug=scale", "aug.occlusion.enabled=true"])
+    assert _choice(cfg, "aug") == "scale+occlusion"
+    assert _choice(cfg, "backbone") == "PointNet2"
+
+
 def test_experiment_robustness_composes_as_the_issues_sweep():
     cfg = _train_cfg("experiment=robustness", "preset=cpu_sweep")
     params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=True)

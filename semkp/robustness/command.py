@@ -232,7 +232,8 @@ def after_training(cfg, trainer, datamodule) -> dict[str, float]:
 
 def _choice(cfg, group: str) -> str:
     """A config group's choice (backbone, aug) of the running Hydra job; without one (a
-    config composed in a test) the backbone's class or the aug parts enabled."""
+    config composed in a test) the backbone's class, or the conf/aug file the enabled
+    parts match (_aug_name)."""
     try:
         from hydra.core.hydra_config import HydraConfig
         if HydraConfig.initialized():
@@ -241,9 +242,20 @@ def _choice(cfg, group: str) -> str:
         pass
     node = cfg.get(group) or {}
     if group == "aug":
-        on = [k for k, v in node.items() if isinstance(v, Mapping) and v.get("enabled")]
-        return "none" if not on else ("all" if len(on) == len(node) else "+".join(on))
+        return _aug_name({k for k, v in node.items() if isinstance(v, Mapping) and v.get("enabled")})
     return str(node.get("_target_", group)).split(".")[-1]
+
+
+def _aug_name(on: set[str]) -> str:
+    """The conf/aug file whose parts are the enabled ones: none, a single part's file,
+    all (the paper's six), all_cloud_end, all_occlusion; otherwise the parts joined by +
+    in their drawing order."""
+    from semkp.augment.params import ALL_PARTS, CLOUD_END, OCCLUSION, PARTS
+    named = {frozenset(): "none", frozenset(PARTS): "all",
+             frozenset(PARTS + CLOUD_END): "all_cloud_end", frozenset(PARTS + OCCLUSION): "all_occlusion"}
+    if frozenset(on) in named:
+        return named[frozenset(on)]
+    return "+".join(p for p in ALL_PARTS if p in on)
 
 
 def _same_step(a: Path, b: str | Path) -> bool:
