@@ -234,6 +234,7 @@ def restore_run(run_dir: str | Path, overrides: list[str] = ()) -> DictConfig:
         cfg = OmegaConf.load(saved)
     except Exception as e:
         raise SemkpError(f"unreadable config ({type(e).__name__}: {e})", saved) from None
+    _fill_new_model_keys(cfg, saved)
     for item in overrides:
         key, sep, value = item.lstrip("+").partition("=")
         if not sep:
@@ -250,6 +251,24 @@ def restore_run(run_dir: str | Path, overrides: list[str] = ()) -> DictConfig:
     cfg.ckpt_path = "last"
     cfg.resume = None
     return cfg
+
+
+def _fill_new_model_keys(cfg: DictConfig, saved: Path) -> None:
+    """Keys of conf/model/default.yaml that a run's saved config lacks (it was written by
+    older code): set to today's defaults, each named on stderr. The module takes them
+    as arguments without Python defaults (one default per key, in the YAML), so an
+    older run could not be resumed otherwise."""
+    from semkp.cli import CONF_DIR
+    if not isinstance(cfg.get("model"), DictConfig):
+        return
+    today = OmegaConf.load(Path(CONF_DIR) / "model" / "default.yaml")
+    added = [k for k in today if k not in cfg.model]
+    for k in added:
+        cfg.model[k] = today._get_node(k)._value()   # unresolved: an interpolation stays one
+    if added:
+        print(f"resume: {saved} predates " + ", ".join(f"model.{k}" for k in added)
+              + "; today's defaults are used (" + ", ".join(f"{k}={today._get_node(k)._value()}" for k in added)
+              + ")", file=sys.stderr)
 
 
 # ----------------------------------------------------------------------------- CLI

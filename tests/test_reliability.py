@@ -129,6 +129,25 @@ def test_restore_run_takes_the_saved_config_and_refuses_group_changes(tmp_path, 
         restore_run(tmp_path / "nowhere")
 
 
+def test_restore_run_of_an_older_run_takes_todays_defaults_for_new_model_keys(tmp_path, cache_dir, capsys):
+    """A config.yaml written before model.shape_fit_peak and model.shape_fit existed
+    resumes with today's values of them (named on stderr); its own values are kept."""
+    from omegaconf import OmegaConf
+    cfg = _cfg(tmp_path, cache_dir, [*BACKBONE["pointnet2"], "trainer.max_epochs=1", "model.shape_refine=false"])
+    OmegaConf.set_struct(cfg, False)
+    del cfg.model["shape_fit_peak"], cfg.model["shape_fit"]
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"")
+    OmegaConf.save(cfg, tmp_path / "config.yaml")
+    got = restore_run(tmp_path)
+    assert got.model.shape_fit_peak == "local" and got.model.shape_fit is True
+    assert got.model.shape_refine is False            # the run's own value, not today's default
+    err = capsys.readouterr().err
+    assert "predates model.shape_fit, model.shape_fit_peak" in err and "shape_fit_peak=local" in err
+    # an override still applies over it
+    assert restore_run(tmp_path, ["model.shape_fit_peak=blend"]).model.shape_fit_peak == "blend"
+
+
 # ----------------------------------------------------------------------------- 3. files
 def _raw_folder(root, n):
     for i in range(n):
