@@ -82,9 +82,8 @@ class KeypointModule(L.LightningModule):
         if scheduler_interval not in ("epoch", "step"):
             raise SemkpError(f"model.scheduler_interval = {scheduler_interval!r}: expected "
                              "epoch or step")
-        from semkp.shape.heat_fit import PEAKS
-        if shape_fit_peak not in PEAKS:   # refused now, not when the decoder is fitted after training
-            raise SemkpError(f"model.shape_fit_peak = {shape_fit_peak!r}: expected one of {', '.join(PEAKS)}")
+        from semkp.shape.heat_fit import check_peak
+        check_peak(shape_fit_peak, "model.shape_fit_peak")   # refused now, not when the decoder is fitted after training
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
         keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]

@@ -572,6 +572,6 @@ def test_training_fits_the_decoder_with_the_heat_fit_peak_it_is_given(tmp_path, 
         assert settings["heat_fit_share"] == fit["heat_fit_share"] and len(fit["val_rmse_cm_by_share"]) == 5
     else:
         assert "val_rmse_cm_by_share" not in fit
-    with pytest.raises(SemkpError, match=r"model.shape_fit_peak = 'top': expected one of local, free, hole, blend"):
+    with pytest.raises(SemkpError, match=r"model.shape_fit_peak = 'top', expected one of local, free, hole, blend"):
         train(cfg(tmp_path / "bad", "top"))
     assert not list((tmp_path / "bad").glob("checkpoints/*.ckpt"))

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.shape.heat_fit import HOLE_SUPPORT, PEAKS, check_share, check_support, fit_keypoints
+from semkp.shape.heat_fit import HOLE_SUPPORT, check_peak, check_share, check_support, fit_keypoints
 from semkp.shape.model import ShapeModel
 
 #: Bumped whenever a change makes the decoder return other keypoints for the same heat
@@ -104,8 +104,7 @@ class DecoderSettings:
             raise SemkpError(f"shape decoder: shape_refine = {self.shape_refine}, expected >= 0 (m^2)")
         if not self.heat_fit >= 0:
             raise SemkpError(f"shape decoder: heat_fit = {self.heat_fit}, expected >= 0 metres (0: off)")
-        if self.heat_fit_peak not in PEAKS:
-            raise SemkpError(f"shape decoder: heat_fit_peak = {self.heat_fit_peak!r}, expected one of {', '.join(PEAKS)}")
+        check_peak(self.heat_fit_peak, "shape decoder: heat_fit_peak")
         if self.heat_fit_peak == "hole" and self.heat_fit > 0:
             check_support(self.support_ref, self.hole_support, who="shape decoder")
         check_share(self.heat_fit_share, who="shape decoder")

@@ -92,11 +92,18 @@ def check_fit(radius: float, min_relative: float, robust_scale: float, peak: str
         raise SemkpError(f"heat fit: min_relative = {min_relative}, expected in (0, 1)")
     if not robust_scale > 0:
         raise SemkpError(f"heat fit: robust_scale = {robust_scale}, expected > 0 metres")
-    if peak not in PEAKS:
-        raise SemkpError(f"heat fit: peak = {peak!r}, expected one of {', '.join(PEAKS)}")
+    check_peak(peak)
     if peak == "hole" and radius > 0:
         check_support(support_ref, hole_support)
     check_share(share)
+
+
+def check_peak(peak, key: str = "heat fit: peak") -> str:
+    """peak; SemkpError naming it as `key` unless it is one of PEAKS (the fit, the
+    decoder settings and the training module each check it under their own name)."""
+    if peak not in PEAKS:
+        raise SemkpError(f"{key} = {peak!r}, expected one of {', '.join(PEAKS)}")
+    return peak
 
 
 def check_share(share, who: str = "heat fit") -> float:
