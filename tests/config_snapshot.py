@@ -29,6 +29,7 @@ SNAPSHOT = REPO / "tests" / "data" / "composed_configs.json"
 #: name -> command-line overrides of `python -m semkp.train`
 RUNS: dict[str, list[str]] = {
     "make_train": [],
+    "kpconv": ["backbone=kpconv"],                  # its recipe: aug=all_occlusion, peak blend
     "kpconv_all": ["backbone=kpconv", "aug=all"],
     "paper_pointnet2": ["preset=paper"],
     "paper_kpconv": ["preset=paper", "backbone=kpconv"],

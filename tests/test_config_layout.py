@@ -81,6 +81,25 @@ def test_every_preset_backbone_combination_has_its_file():
     assert not missing
 
 
+def test_kpconvs_recipe_trains_for_holes_and_the_papers_presets_keep_the_papers_aug():
+    """backbone=kpconv under preset=cpu (make train's) is the twenty-second pre-registered
+    test's recipe: aug=all_occlusion and the heat fits blended; aug= and
+    model.shape_fit_peak= each override their half; PointNet++ and the paper's presets
+    keep aug=all and the local peak."""
+    def run(*overrides):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            cfg = compose("train", overrides=list(overrides), return_hydra_config=True)
+        return cfg.hydra.runtime.choices.aug, bool(cfg.aug.occlusion.enabled), cfg.model.shape_fit_peak
+    assert run("backbone=kpconv") == ("all_occlusion", True, "blend")
+    assert run("backbone=kpconv", "aug=all") == ("all", False, "blend")
+    assert run("backbone=kpconv", "aug=none") == ("none", False, "blend")
+    assert run("backbone=kpconv", "model.shape_fit_peak=local") == ("all_occlusion", True, "local")
+    assert run() == ("all", False, "local")
+    for preset in ("paper", "cpu_sweep"):
+        assert run("backbone=kpconv", f"preset={preset}") == ("all", False, "local"), preset
+        assert run(f"preset={preset}") == ("all", False, "local"), preset
+
+
 def test_a_missing_preset_backbone_combination_fails_at_compose(tmp_path):
     # a new backbone without its preset files: compose must refuse, not train at full size
     extra = tmp_path / "conf"

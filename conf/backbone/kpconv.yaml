@@ -1,4 +1,10 @@
 # KPConv U-Net (Thomas et al. 2019), rigid kernels; see semkp/models/kpconv.py.
+# Its recipe trains with the occlusion augmentation (aug=all_occlusion; aug= overrides it):
+# the twenty-second pre-registered test adopted it with conf/preset_backbone/cpu_kpconv.yaml's
+# heat fit (experiments/RESULTS.md). preset=paper and preset=cpu_sweep set the paper's aug=all back.
+defaults:
+  - override /aug@_global_.aug: all_occlusion
+  - _self_
 # Widths double per level from first_features; grids double from first_grid (metres).
 _target_: semkp.models.kpconv.KPConvNet
 out_channels: 6

@@ -14,6 +14,7 @@
 # What it costs in accuracy: experiments/RESULTS.md ("The shorter cpu_sweep").
 defaults:
   - cpu
+  - override /aug: all   # the paper's sweeps: its augmentations for every backbone (KPConv's recipe: all_occlusion)
   - _self_
 
 sweep_epochs:

@@ -4,6 +4,7 @@
 # trainer.max_epochs (50 or 150).
 defaults:
   - override /optim: sgd
+  - override /aug: all   # the paper's, for every backbone (KPConv's recipe: all_occlusion)
 data:
   batch_size: 1
   train_points: 20000
