@@ -1,4 +1,4 @@
-# python -m semkp.robustness ckpt=A [ckpt=B ...] [faults=all|drop_keypoint,kick] [input=DIR] [out=DIR] [tta=K]
+# python -m semkp.robustness ckpt=A [ckpt=B ...] [label=a label=b ...] [faults=all|drop_keypoint,kick] [input=DIR] [out=DIR] [tta=K]
 # python -m semkp.robustness calibrate ckpt=A [data=... | input=DIR]
 #   evaluate (default): every fault of conf/fault/ on the test cohort, tables and plots
 #   calibrate: the low-confidence threshold from the validation scans under the faults,
@@ -19,7 +19,7 @@ defaults:
 
 mode: evaluate          # evaluate | calibrate (a leading `calibrate` argument sets it)
 ckpt: null              # a checkpoint of semkp.train, or several (ckpt=A ckpt=B)
-labels: null            # their names in tables and plots; null: RUN/STEM
+labels: null            # their names in tables and plots (label=a label=b on the command line); null: RUN/STEM
 input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.npz); null: data's subset
 subset: null            # null: test (evaluate), val (calibrate)
 faults: all             # all, or some of drop_random, drop_keypoint, kick, row, recalibrated, strays, cut

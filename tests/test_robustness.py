@@ -148,6 +148,10 @@ def test_cli_sugar_becomes_hydra_overrides():
     assert cli_arguments(["ckpt=/x/a.ckpt", "seed=1", "ckpt=/y/it's.ckpt", "faults=kick,cut"]) == [
         "ckpt=['/x/a.ckpt','/y/it\\'s.ckpt']", "seed=1", "faults=[kick,cut]"]
     assert cli_arguments(["faults=[kick]", "faults_x=1"]) == ["faults=[kick]", "faults_x=1"]
+    # label= repeats as semkp.transfer's does, in the order of the checkpoints
+    assert cli_arguments(["ckpt=a", "label=recipe", "ckpt=b", "label=it's"]) == [
+        "ckpt=['a','b']", "labels=['recipe','it\\'s']"]
+    assert cli_arguments(["ckpt=a", "label=one"]) == ["ckpt=a", "labels=['one']"]
 
 
 # ----------------------------------------------------------------------------- tta

@@ -151,17 +151,23 @@ def main(cfg) -> int:
 
 def cli_arguments(argv: Sequence[str]) -> list[str]:
     """Command-line sugar turned into Hydra overrides: a leading `calibrate` ->
-    mode=calibrate; repeated ckpt=A ckpt=B -> ckpt=[A,B]; faults=a,b -> faults=[a,b]
-    (Hydra would read a comma list as a sweep)."""
+    mode=calibrate; repeated ckpt=A ckpt=B -> ckpt=[A,B]; label=a [label=b] -> labels=[a,b]
+    (as semkp.transfer takes them); faults=a,b -> faults=[a,b] (Hydra would read a comma
+    list as a sweep)."""
     args = list(argv)
     if args and args[0] in ("calibrate", "evaluate"):
         args = [f"mode={args[0]}"] + args[1:]
+    quote = lambda c: "'" + c.replace("\\", "\\\\").replace("'", "\\'") + "'"
     ckpts = [a.split("=", 1)[1] for a in args if a.startswith("ckpt=")]
     if len(ckpts) > 1:
-        quoted = ",".join("'" + c.replace("\\", "\\\\").replace("'", "\\'") + "'" for c in ckpts)
         first = next(i for i, a in enumerate(args) if a.startswith("ckpt="))
         args = [a for a in args if not a.startswith("ckpt=")]
-        args.insert(first, f"ckpt=[{quoted}]")
+        args.insert(first, f"ckpt=[{','.join(quote(c) for c in ckpts)}]")
+    labels = [a.split("=", 1)[1] for a in args if a.startswith("label=")]
+    if labels:
+        first = next(i for i, a in enumerate(args) if a.startswith("label="))
+        args = [a for a in args if not a.startswith("label=")]
+        args.insert(first, f"labels=[{','.join(quote(c) for c in labels)}]")
     return [f"faults=[{a.split('=', 1)[1]}]" if a.startswith("faults=") and "," in a
             and "[" not in a else a for a in args]
 
