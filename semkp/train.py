@@ -261,13 +261,14 @@ def _fill_new_model_keys(cfg: DictConfig, saved: Path) -> None:
     from semkp.cli import CONF_DIR
     if not isinstance(cfg.get("model"), DictConfig):
         return
-    today = OmegaConf.load(Path(CONF_DIR) / "model" / "default.yaml")
+    today = OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR) / "model" / "default.yaml"),
+                                   resolve=False)   # unresolved: an interpolation stays one
     added = [k for k in today if k not in cfg.model]
     for k in added:
-        cfg.model[k] = today._get_node(k)._value()   # unresolved: an interpolation stays one
+        cfg.model[k] = today[k]
     if added:
         print(f"resume: {saved} predates " + ", ".join(f"model.{k}" for k in added)
-              + "; today's defaults are used (" + ", ".join(f"{k}={today._get_node(k)._value()}" for k in added)
+              + "; today's defaults are used (" + ", ".join(f"{k}={today[k]}" for k in added)
               + ")", file=sys.stderr)
 
 
