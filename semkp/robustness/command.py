@@ -157,19 +157,23 @@ def cli_arguments(argv: Sequence[str]) -> list[str]:
     args = list(argv)
     if args and args[0] in ("calibrate", "evaluate"):
         args = [f"mode={args[0]}"] + args[1:]
-    quote = lambda c: "'" + c.replace("\\", "\\\\").replace("'", "\\'") + "'"
-    ckpts = [a.split("=", 1)[1] for a in args if a.startswith("ckpt=")]
-    if len(ckpts) > 1:
-        first = next(i for i, a in enumerate(args) if a.startswith("ckpt="))
-        args = [a for a in args if not a.startswith("ckpt=")]
-        args.insert(first, f"ckpt=[{','.join(quote(c) for c in ckpts)}]")
-    labels = [a.split("=", 1)[1] for a in args if a.startswith("label=")]
-    if labels:
-        first = next(i for i, a in enumerate(args) if a.startswith("label="))
-        args = [a for a in args if not a.startswith("label=")]
-        args.insert(first, f"labels=[{','.join(quote(c) for c in labels)}]")
+    args = _gather(args, "ckpt", "ckpt", at_least=2)   # one ckpt= stays a plain value
+    args = _gather(args, "label", "labels", at_least=1)
     return [f"faults=[{a.split('=', 1)[1]}]" if a.startswith("faults=") and "," in a
             and "[" not in a else a for a in args]
+
+
+def _gather(args: list[str], key: str, target: str, at_least: int) -> list[str]:
+    """Every `key=v` of args, when there are at least `at_least` of them, as one quoted
+    Hydra list `target=['v1','v2',...]` at the first one's place; else args as they are."""
+    values = [a.split("=", 1)[1] for a in args if a.startswith(f"{key}=")]
+    if len(values) < at_least:
+        return args
+    quote = lambda c: "'" + c.replace("\\", "\\\\").replace("'", "\\'") + "'"
+    first = next(i for i, a in enumerate(args) if a.startswith(f"{key}="))
+    args = [a for a in args if not a.startswith(f"{key}=")]
+    args.insert(first, f"{target}=[{','.join(quote(v) for v in values)}]")
+    return args
 
 
 # ----------------------------------------------------------------------------- training
