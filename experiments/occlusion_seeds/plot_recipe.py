@@ -20,8 +20,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 EXP = HERE.parent
-sys.path.insert(0, str(EXP / "shape_decoder"))
-from compare_transfer import REFERENCE, load, rmse  # noqa: E402
+sys.path.insert(0, str(HERE))
+from score import transfer_errors  # noqa: E402
 
 #: seed -> arm -> (robustness.json, its checkpoint label or None, transfer npz)
 RUNS = {
@@ -45,8 +45,7 @@ def values(faults: Path, label: str | None, transfer: Path) -> list[float]:
     data = json.loads(faults.read_text())
     ck = next(c for c in data["checkpoints"] if label is None or c["label"] == label)
     rows = {(r["fault"], r["severity"]): r for r in ck["rows"]}
-    errs, key = load(str(transfer))
-    ood = float(np.mean([rmse(errs[c, "shape"]) for c in key["collections"] if c != REFERENCE]))
+    _, ood = transfer_errors(transfer)
     return [rows["clean", "-"]["rmse_all_cm"], rows["drop_keypoint", "2 cameras"]["rmse_affected_cm"],
             0.5 * (rows["row", "right_lower"]["rmse_affected_cm"] + rows["row", "left_lower"]["rmse_affected_cm"]),
             ood]

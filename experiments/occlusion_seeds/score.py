@@ -48,6 +48,14 @@ FAULTS = [("drop_keypoint", "2 cameras", "occluded keypoint"), ("row", "right_lo
           ("row", "left_lower", "row left lower")]
 
 
+def transfer_errors(npz: Path) -> tuple[dict, float]:
+    """A transfer run's raw file -> ({collection: the shape decoder's errors}, the mean
+    RMSE (cm) over the out-of-distribution collections, the reference left out)."""
+    errs, key = load(str(npz))
+    errors = {c: errs[c, "shape"] for c in key["collections"]}
+    return errors, float(np.mean([rmse(e) for c, e in errors.items() if c != REFERENCE]))
+
+
 def measures(root: Path, b: str, a: str, s: int) -> dict:
     """The numbers the criteria read for one run; a measurement whose file is missing is
     absent from the dict ("test", the FAULTS labels, "errors" and "ood")."""
@@ -62,9 +70,7 @@ def measures(root: Path, b: str, a: str, s: int) -> dict:
         for f, sev, label in FAULTS:
             out[label] = rows[(f, sev)]["rmse_affected_cm"]
     if tr.exists():
-        errs, key = load(str(tr))
-        out["errors"] = {c: errs[c, "shape"] for c in key["collections"]}
-        out["ood"] = float(np.mean([rmse(e) for c, e in out["errors"].items() if c != REFERENCE]))
+        out["errors"], out["ood"] = transfer_errors(tr)
     return out
 
 
