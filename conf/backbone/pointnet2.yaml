@@ -16,6 +16,7 @@ dropout: 0.5
 width: 0.5                 # multiplies every hidden width (preset=paper: 1.0)
 output_activation: sigmoid # sigmoid | none
 xyz_features: false        # absolute coordinates as input features too
+pool: max                  # max (PointNet++'s) | max_mean (also the mean over each ball: sees gaps inside it)
 fps: auto                  # auto (bucket FPS from 1024 points up, exact below) | bucket | exact
 search: cpu                # forward's own search when no nbrs come: cpu (fpsample/scipy) | torch
 workers: 1                 # KD-tree threads (1 in DataLoader workers)

@@ -132,19 +132,24 @@ def _mlp_tail(c_in: int, channels: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class _GroupMLP(nn.Module):
-    """One scale of a set abstraction: grouped shared MLP and max-pool."""
+_POOLS = ("max", "max_mean")
 
-    def __init__(self, in_channels: int, radius: float, channels: Sequence[int]):
+
+class _GroupMLP(nn.Module):
+    """One scale of a set abstraction: grouped shared MLP and max-pool (`pool="max"`), or
+    the max-pool and the mean over the ball's distinct points side by side ("max_mean")."""
+
+    def __init__(self, in_channels: int, radius: float, channels: Sequence[int], pool: str):
         super().__init__()
         self.radius = radius
+        self.pool = pool
         c0 = channels[0]
         # Offsets are divided by the radius so every scale sees coordinates of order 1.
         self.lin_xyz = nn.Linear(3, c0, bias=False)
         self.lin_feat = nn.Linear(in_channels, c0, bias=False) if in_channels else None
         self.bn0 = nn.BatchNorm1d(c0)
         self.tail = _mlp_tail(c0, channels[1:])
-        self.out_channels = channels[-1]
+        self.out_channels = channels[-1] * (2 if pool == "max_mean" else 1)
 
     def forward(self, xyz, feats, centers, group):
         """xyz (B,N,3) m, feats (B,N,C)|None, centers (B,S,3) m, group (B,S,K) -> (B,S,C_out)."""
@@ -155,15 +160,27 @@ class _GroupMLP(nn.Module):
         h = sampling.gather(h, group) - self.lin_xyz(centers / self.radius).unsqueeze(2)
         h = torch.relu_(self.bn0(h.view(b * s * k, -1)))
         h = self.tail(h)
+        h = h.view(b, s, k, -1)
         # max(dim) keeps the argmax for backward (amax spreads gradient over ties, which
         # the padded duplicates create, at the cost of an extra comparison pass).
-        return h.view(b, s, k, -1).max(2).values
+        top = h.max(2).values
+        if self.pool == "max":
+            return top
+        # Why a mean too: the max over a ball is set by its outermost points in each
+        # direction, so a gap inside the ball (a camera's points gone, with points beyond
+        # it) leaves it unchanged; the mean weighs where the ball's points are, as
+        # KPConv's sum over kernel points does. Padding repeats the nearest index, so it
+        # is masked out: the mean is over the ball's distinct points.
+        real = torch.ones_like(group, dtype=h.dtype)
+        real[..., 1:] = (group[..., 1:] != group[..., :1]).to(h.dtype)
+        mean = (h * real.unsqueeze(-1)).sum(2) / real.sum(2, keepdim=True)
+        return torch.cat([top, mean], -1)
 
 
 class _SetAbstraction(nn.Module):
-    def __init__(self, in_channels: int, scales):
+    def __init__(self, in_channels: int, scales, pool: str):
         super().__init__()
-        self.branches = nn.ModuleList(_GroupMLP(in_channels, r, ch) for r, _, ch in scales)
+        self.branches = nn.ModuleList(_GroupMLP(in_channels, r, ch, pool) for r, _, ch in scales)
         self.out_channels = sum(br.out_channels for br in self.branches)
 
     def forward(self, xyz, feats, centers, groups):
@@ -237,6 +254,9 @@ class PointNet2(nn.Module):
             data whose frame is fixed; off by default: on bare coordinates PointNet++ sees
             only offsets within each ball, so the heat does not depend on where the
             animal stands in the rig.
+        pool: how a set abstraction pools its ball: "max" (PointNet++'s) or "max_mean"
+            (the max and the mean over the ball's distinct points, concatenated: twice
+            the channels out of every level; the mean sees gaps inside a ball).
         fps: "auto" | "bucket" | "exact" (`sampling.farthest_point_sample`).
         search: where forward computes missing neighbourhoods: "cpu" (the collate's
             fpsample/scipy code, the default on every device) or "torch" (on the points'
@@ -261,6 +281,7 @@ class PointNet2(nn.Module):
         width: float,
         output_activation: str | None,
         xyz_features: bool,
+        pool: str,
         fps: str,
         search: str,
         workers: int,
@@ -274,6 +295,8 @@ class PointNet2(nn.Module):
         if output_activation not in _ACTIVATIONS:
             raise ValueError(f"PointNet2: output_activation must be sigmoid or none, got "
                              f"{output_activation!r}")
+        if pool not in _POOLS:
+            raise ValueError(f"PointNet2: pool must be one of {', '.join(_POOLS)}, got {pool!r}")
         if search not in ("cpu", "torch"):
             raise ValueError(f"PointNet2: search must be cpu or torch, got {search!r}")
 
@@ -293,7 +316,7 @@ class PointNet2(nn.Module):
         channels = [3 if xyz_features else 0]
         self.sa = nn.ModuleList()
         for lv in scales:
-            sa = _SetAbstraction(channels[-1], [(r, k, wide(m)) for r, k, m in lv])
+            sa = _SetAbstraction(channels[-1], [(r, k, wide(m)) for r, k, m in lv], pool)
             self.sa.append(sa)
             channels.append(sa.out_channels)
         self.fp = nn.ModuleList()
