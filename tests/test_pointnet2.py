@@ -124,9 +124,10 @@ def test_gather_per_cloud():
 @pytest.mark.parametrize("kw", [
     {},
     {"output_activation": "none", "xyz_features": True, "dropout": 0.0},
+    {"pool": "max_mean"},
     {"radius": ((0.15, 0.3), 0.6, (0.8, 1.2), 2.0), "nsample": ((4, 8), 8, (4, 4), 4),
      "sa_mlps": (((8, 8, 16), (16, 16, 32)), (64, 64, 128), ((64, 64), (64, 128)), (256, 256, 512))},
-], ids=["ssg", "identity-xyz", "msg"])
+], ids=["ssg", "identity-xyz", "max-mean", "msg"])
 def test_shapes_range_and_gradients(kw):
     torch.manual_seed(0)
     model = build_backbone("pointnet2", "paper", out_channels=6, **{**TINY, **kw})
@@ -188,11 +189,50 @@ def test_mismatched_neighbourhoods_are_refused():
         model(torch.from_numpy(np.stack([cloud(120, 0)])), nbrs)
 
 
+def _one_layer_group(pool: str):
+    """A _GroupMLP of one Linear + BN + ReLU layer (4 channels), in eval mode."""
+    from semkp.models.pointnet2 import _GroupMLP
+    torch.manual_seed(0)
+    return _GroupMLP(0, 1.0, [4], pool).eval()
+
+
+def test_mean_pool_is_the_mean_over_distinct_points_and_ignores_padding():
+    xyz = torch.tensor([[[0.0, 0, 0], [0.3, 0, 0], [0, 0.4, 0], [-0.2, 0.1, 0.5]]])
+    centers = xyz[:, :1]
+    full = torch.tensor([[[0, 1, 2, 3]]])
+    padded = torch.tensor([[[0, 1, 2, 3, 0, 0, 0]]])  # ball_query pads with the nearest (the centre)
+    g = _one_layer_group("max_mean")
+    with torch.no_grad():
+        a, b = g(xyz, None, centers, full), g(xyz, None, centers, padded)
+        h = torch.relu(g.bn0(g.lin_xyz(xyz[0] - centers[0])))  # (4 points, 4 channels)
+    assert a.shape == (1, 1, 8) and g.out_channels == 8
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+    torch.testing.assert_close(a[0, 0, :4], h.max(0).values)
+    torch.testing.assert_close(a[0, 0, 4:], h.mean(0))
+
+
+def test_only_the_mean_pool_sees_a_gap_inside_the_ball():
+    # Points on a line through the centre: one layer is monotone along the line, so each
+    # channel's max is at one of the two ends; taking out an inner point keeps the max.
+    line = torch.tensor([-1.0, -0.5, 0.0, 0.5, 1.0])
+    xyz = torch.stack([line, 0.5 * line, torch.zeros(5)], -1)[None]
+    centers = xyz[:, 2:3]
+    whole, gap = torch.tensor([[[2, 0, 1, 3, 4]]]), torch.tensor([[[2, 0, 1, 4, 2]]])
+    for pool, sees in (("max", False), ("max_mean", True)):
+        g = _one_layer_group(pool)
+        with torch.no_grad():
+            a, b = g(xyz, None, centers, whole), g(xyz, None, centers, gap)
+        torch.testing.assert_close(a[..., :4], b[..., :4], rtol=0, atol=1e-6)
+        assert bool((a - b).abs().max() > 1e-3) is sees
+
+
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="one entry per level"):
         build_backbone("pointnet2", "paper", npoint=(64, 16), radius=(0.1,))
     with pytest.raises(ValueError, match="output_activation"):
         build_backbone("pointnet2", "paper", output_activation="tanh")
+    with pytest.raises(ValueError, match="pool must be one of max, max_mean, got 'mean'"):
+        build_backbone("pointnet2", "paper", pool="mean")
 
 
 @pytest.mark.slow
@@ -239,5 +279,7 @@ def test_a_checkpoint_config_with_the_old_activation_name_still_builds():
     full = complete_backbone_config(old)
     assert "activation" not in full and full["output_activation"] == "sigmoid"
     assert full["workers"] == backbone_config("pointnet2")["workers"]
+    del old["pool"]  # written before 2026-12-24: the max-pool it was trained with
+    assert complete_backbone_config(old)["pool"] == "max"
     from hydra.utils import instantiate
     assert instantiate(full).output_activation == "sigmoid"
