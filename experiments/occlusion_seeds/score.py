@@ -1,7 +1,8 @@
 """The pre-registered tests of this folder, scored from what their measurements wrote.
 
     python experiments/occlusion_seeds/score.py [TEST] [DIR]   # TEST: eighteenth (default),
-                                                             # nineteenth or twenty-second;
+                                                             # nineteenth, twenty-second or
+                                                             # twenty-seventh;
                                                              # DIR: this folder by default
 
 The tests (experiments/shape_decoder/preregistered_2026-12-23_occlusion.md), each a recipe
@@ -9,7 +10,9 @@ arm against a candidate arm at fresh seeds:
 - eighteenth: `aug=all` against `aug=all_occlusion`, both backbones, seeds 1 and 2;
 - nineteenth: the same, KPConv only, seed 2;
 - twenty-second: `aug=all` against `aug=all_occlusion model.shape_fit_peak=blend` (the arm
-  `occblend`), KPConv only, seed 3.
+  `occblend`), KPConv only, seed 3;
+- twenty-seventh: `aug=all` against `aug=all_occlusion` refitted with `fit_peak=hole` (the
+  arm `occhole`), PointNet++ only, seed 3.
 
 Reads, per backbone b, arm a and seed s (`python -m semkp.inference.evaluate`,
 `python -m semkp.robustness faults=drop_keypoint,row`, `python -m semkp.transfer` with both
@@ -43,6 +46,7 @@ TESTS = {
     "eighteenth": (("pointnet2", "kpconv"), ("all", "all_occlusion"), (1, 2)),
     "nineteenth": (("kpconv",), ("all", "all_occlusion"), (2,)),
     "twenty-second": (("kpconv",), ("all", "occblend"), (3,)),
+    "twenty-seventh": (("pointnet2",), ("all", "occhole"), (3,)),
 }
 FAULTS = [("drop_keypoint", "2 cameras", "occluded keypoint"), ("row", "right_lower", "row right lower"),
           ("row", "left_lower", "row left lower")]
