@@ -2,7 +2,8 @@
 
 Encoder: set-abstraction (SA) levels, each farthest point sampling of the level below,
 a capped ball query around every sample (one radius, or several with multi-scale
-grouping, MSG), a shared MLP over each neighbourhood and a max-pool. Decoder: feature
+grouping, MSG), a shared MLP over each neighbourhood and a max-pool (`pool="max_mean"`
+also concatenates the mean over the ball's distinct points). Decoder: feature
 propagation (FP) levels, each interpolating the coarser level's features to the finer
 points by inverse-distance weighting of 3 nearest neighbours, concatenating the finer
 level's own features (skip link) and a shared MLP. Head: per-point MLP with dropout,
