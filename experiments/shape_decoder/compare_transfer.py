@@ -76,6 +76,17 @@ def main(base_path: str, cand_path: str, others: dict[str, str]) -> None:
     print(f"- OOD sets: candidate better beyond the interval on "
           f"{sum(rows[c]['verdict'] == 'better' for c in ood)}, worse on "
           f"{sum(rows[c]['verdict'] == 'worse' for c in ood)} of {len(ood)}")
+    # Two views with the multiplicity of 20 sets accounted for (reported, not a test's
+    # rule unless a pre-registration names them): each set at the Bonferroni level
+    # 1 - 0.05 / 20, and all OOD scans pooled into one paired interval.
+    strict = {c: paired_difference(base[c, "shape"], cand[c, "shape"], level=1 - 0.05 / len(ood)) for c in ood}
+    print(f"- OOD sets beyond a Bonferroni interval ({100 * (1 - 0.05 / len(ood)):.2f} %): better on "
+          f"{sum(strict[c]['verdict'] == 'better' for c in ood)}, worse on "
+          f"{sum(strict[c]['verdict'] == 'worse' for c in ood)} of {len(ood)}")
+    pooled = paired_difference(np.concatenate([base[c, "shape"] for c in ood]),
+                               np.concatenate([cand[c, "shape"] for c in ood]))
+    print(f"- all {sum(len(base[c, 'shape']) for c in ood)} OOD scans pooled: RMSE candidate - base "
+          f"{pooled['diff_cm']:+.3f} [{pooled['low_cm']:+.3f}, {pooled['high_cm']:+.3f}] cm ({pooled['verdict']})")
     print(f"- largest ratio: base {rmse(base[big_b, 'shape']) / ref_b:.3f} ({big_b}) -> candidate "
           f"{rmse(cand[big_c, 'shape']) / ref_c:.3f} ({big_c})")
     for label, e in (("base", base), ("candidate", cand)):
