@@ -15,7 +15,8 @@ compare). The cloud is a toy animal ~2 m long (body, neck, head, four legs) samp
 its surface: median spacing 6.8 mm at 20000 points, like a scan's 6.6 mm.
 
     python benchmarks/bench_pointnet2.py [--points 8192 20000] [--batch 1 4] [--repeat 5]
-        [--width 1] [--threads N] [--malloc keep|default] [--device cpu|cuda] [--torch-search]
+        [--width 1] [--pool max|max_mean] [--threads N] [--malloc keep|default] [--device cpu|cuda]
+        [--torch-search]
 """
 from __future__ import annotations
 
@@ -87,7 +88,8 @@ def _times(fn, repeat, warmup=1, sync=lambda: None):
     return float(np.median(ts)), float(np.min(ts)), float(np.median(cpu))
 
 
-def run_one(n: int, batch: int, repeat: int, width: float, torch_search: bool, device: str) -> dict:
+def run_one(n: int, batch: int, repeat: int, width: float, torch_search: bool, device: str,
+            pool: str = "max") -> dict:
     import torch
     from scipy.spatial import cKDTree
 
@@ -96,7 +98,7 @@ def run_one(n: int, batch: int, repeat: int, width: float, torch_search: bool, d
     dev = torch.device(device)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
     torch.manual_seed(0)
-    model = build_backbone("pointnet2", "paper", out_channels=6, width=width).to(dev)
+    model = build_backbone("pointnet2", "paper", out_channels=6, width=width, pool=pool).to(dev)
     pre = model.make_precompute()
     pts_np = np.stack([toy_animal(n, seed=s) for s in range(batch)])
     pts = torch.from_numpy(pts_np).to(dev)
@@ -162,6 +164,8 @@ def main() -> None:
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 4])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--width", type=float, default=1.0)
+    ap.add_argument("--pool", choices=["max", "max_mean"], default="max",
+                    help="how each ball is pooled (conf/backbone/pointnet2.yaml: pool)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--device", default="cpu", help="cpu | cuda (the model and tensors; the "
                     "CPU search stays on CPU, --torch-search then times the on-device one)")
@@ -178,7 +182,7 @@ def main() -> None:
         if args.malloc == "keep":
             keep_freed_memory()
         n, b = map(int, args.one.split(","))
-        print(json.dumps(run_one(n, b, args.repeat, args.width, args.torch_search, args.device)))
+        print(json.dumps(run_one(n, b, args.repeat, args.width, args.torch_search, args.device, args.pool)))
         return
 
     import torch
@@ -186,12 +190,13 @@ def main() -> None:
     for n in args.points:
         for b in args.batch:
             cmd = [sys.executable, __file__, "--one", f"{n},{b}", "--repeat", str(args.repeat),
-                   "--width", str(args.width), "--threads", str(args.threads), "--device", args.device,
+                   "--width", str(args.width), "--pool", args.pool, "--threads", str(args.threads),
+                   "--device", args.device,
                    "--malloc", args.malloc]
             cmd += ["--torch-search"] if args.torch_search else []
             out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
             rows.append(json.loads(out.strip().splitlines()[-1]))
-    print(f"PointNet++ width {args.width} on {args.device}: torch {torch.__version__}, "
+    print(f"PointNet++ width {args.width}, pool {args.pool}, on {args.device}: torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads, {os.cpu_count()} cores, malloc {args.malloc}, load "
           f"average {os.getloadavg()[0]:.1f} at the end. Seconds as median (min) [CPU] of "
           f"{args.repeat}; one "
