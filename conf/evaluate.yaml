@@ -18,6 +18,7 @@ input: null             # a folder of npz (DIR/preprocessed_data/*.npz or DIR/*.
 subset: test            # test | val | train (of the DataModule; never augmented)
 out: null               # null: RUN/evaluation next to RUN/checkpoints/
 device: cpu             # cpu | cuda | cuda:N | auto
+threads: null           # torch threads: null = every core; 1 for jobs run side by side
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 shape_refine: null      # m^2, the shape decoder's joint refinement (e.g. 0.001); null: the checkpoint's (docs/shape.md)

@@ -10,6 +10,7 @@ ckpt: null              # a checkpoint written by semkp.train (e.g. RUN/checkpoi
 input: null             # one scan (.ply / .npz) or a folder of them (or an original-layout ROOT)
 out: null               # null: INPUT_FOLDER/predictions
 device: cpu             # cpu | cuda | cuda:N | auto
+threads: null           # torch threads: null = every core; 1 for jobs run side by side
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 shape_refine: null      # m^2, the shape decoder's joint refinement (e.g. 0.001); null: the checkpoint's (docs/shape.md)

@@ -26,6 +26,7 @@ faults: all             # all, or some of drop_random, drop_keypoint, kick, row,
 out: null               # null: RUN/robustness for one checkpoint, logs/robustness/DATE_TIME for several
 limit: null             # at most this many scans (null: all)
 device: cpu             # cpu | cuda | cuda:N | auto
+threads: null           # torch threads: null = every core; 1 for jobs run side by side
 min_points: null        # as predict
 mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 shape_refine: null       # m^2, the shape decoder's joint refinement (e.g. 0.001); null: each checkpoint's (docs/shape.md)

@@ -24,6 +24,7 @@ fit: true           # also choose the heat fit's radius (heat_fit, m) on validat
 fit_peak: local     # the heat fit reads heats against the hottest point near the keypoint (local), with the peak height free (free), free only where a keypoint lost its support (hole), or both blended, the free share chosen on validation (blend; docs/shape.md)
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
+threads: null           # torch threads: null = every core; 1 for jobs run side by side
 
 hydra:
   run:

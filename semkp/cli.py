@@ -26,11 +26,31 @@ def hydra_entry(config_name: str, body: Callable[[object], int | None]) -> None:
 
     @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name=config_name)
     def _app(cfg):
+        try:
+            set_threads(cfg.get("threads"), config_name)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            status["rc"] = 1
+            return 1
         status["rc"] = body(cfg) or 0
         return status["rc"]
 
     _app()
     sys.exit(status["rc"])
+
+
+def set_threads(threads, app: str) -> int | None:
+    """torch's intra-op threads for an app's `threads=` key: None leaves torch's default
+    (every core); N sets N. Two jobs run side by side on a 2-core machine each want
+    `threads=1`, or their threads spin-wait on each other. Returns the count set (None
+    when left). A value that is not a positive whole number raises ValueError naming it."""
+    if threads is None:
+        return None
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"{app}: threads={threads!r}, expected a positive whole number or null")
+    import torch
+    torch.set_num_threads(threads)
+    return threads
 
 
 @functools.lru_cache(maxsize=None)
