@@ -8,20 +8,20 @@ the thirteenth (heat fit, mirror heats): each (model, decoder) pair's 20 OOD col
 24 scans, the scans of one collection shared between the models (so the pooled scans
 are not independent draws). Per pair and pooled: scans beyond 10, 8 and 6 cm, and the AUROC
 of the plausibility (the decoded configuration's energy) and of the lowest peak heat as
-their flag (semkp.inference.evaluate.scan_flags).
+their flag: the transfer report's own `union_flags` (semkp.transfer.run), read from
+the run files by its `_load_raw`.
 """
 from __future__ import annotations
 
-import sys
+import json
 from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-from compare_transfer import REFERENCE, load  # noqa: E402
-from semkp.inference.evaluate import scan_flags  # noqa: E402
+from semkp.transfer.collections import REFERENCE, pick
+from semkp.transfer.run import _load_raw, union_flags
 
+HERE = Path(__file__).resolve().parent
 EXP = HERE.parent
 #: cm: issue 27's 10, and lower limits where 10 holds no scan
 LIMITS = (10.0, 8.0, 6.0)
@@ -39,22 +39,29 @@ RUNS = [
 ]
 
 
-def scans(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(per-scan RMSE (S,) cm by the shape decoder, confidence (S, 6), plausibility (S,))
-    over the OOD collections of one run file."""
-    d = np.load(path, allow_pickle=True)
-    _, key = load(str(path))
-    ood = [c for c in key["collections"] if c != REFERENCE]
-    e = np.concatenate([d[f"{c}__errors__shape"] for c in ood])
-    return (np.sqrt((e ** 2).mean(1)), np.concatenate([d[f"{c}__confidence"] for c in ood]),
-            np.concatenate([d[f"{c}__plausibility"] for c in ood]))
+def factors_of(path: Path) -> list:
+    """The collections a run file was scored on (its key), as transfer Factors."""
+    key = json.loads(str(np.load(path)["__key__"]))
+    return pick(",".join(c for c in key["collections"] if c != REFERENCE))
 
 
-def line(name: str, r, c, p) -> str:
-    cells = [name, str(r.size)]
+def merged(raws: list[dict]) -> dict:
+    """Several runs' raw scores on the same collections as one run's: each collection's
+    arrays concatenated over the runs (the scans of every model, one after another)."""
+    out = {}
+    for c in raws[0]:
+        out[c] = {"errors": {m: np.concatenate([r[c]["errors"][m] for r in raws]) for m in raws[0][c]["errors"]}}
+        for k in ("confidence", "plausibility", "shape_d2"):
+            out[c][k] = np.concatenate([r[c][k] for r in raws])
+    return out
+
+
+def line(name: str, raw: dict, factors: list) -> str:
+    cells = [name]
     for limit in LIMITS:
-        f = scan_flags(r, c, p, limit)
-        cells += [str(f["n_bad"]), f"{f['auroc_plausibility']:.3f} / {f['auroc_peak_heat']:.3f}" if f["n_bad"] else "-"]
+        f = union_flags({name: raw}, factors, limit_cm=limit)[name]
+        cells += ([str(f["n_scans"])] if limit == LIMITS[0] else []) + [str(f["n_bad"])]
+        cells.append(f"{f['auroc_plausibility']:.3f} / {f['auroc_peak_heat']:.3f}" if f["n_bad"] else "-")
     return "| " + " | ".join(cells) + " |"
 
 
@@ -62,17 +69,19 @@ def main() -> None:
     print("| model (decoder of its recipe) | OOD scans | "
           + " | ".join(f"> {g:g} cm | AUROC plausibility / peak heat" for g in LIMITS) + " |")
     print("|---|---|" + "---|---|" * len(LIMITS))
-    pooled = []
+    raws, factors = [], None
     for rel, name in RUNS:
         path = EXP / rel
         if not path.is_file():
             print(f"| {name} | missing: {rel} |")
             continue
-        r, c, p = scans(path)
-        pooled.append((r, c, p))
-        print(line(name, r, c, p))
-    r, c, p = (np.concatenate(x) for x in zip(*pooled))
-    print(line(f"**pooled ({len(pooled)} models)**", r, c, p))
+        factors = factors or factors_of(path)
+        raw = _load_raw(path, factors, None)
+        if raw is None:
+            raise SystemExit(f"{rel}: unkeyed, or lacks a collection of the first run file")
+        raws.append(raw)
+        print(line(name, raw, factors))
+    print(line(f"**pooled ({len(raws)} models)**", merged(raws), factors))
 
 
 if __name__ == "__main__":
