@@ -61,13 +61,15 @@ def set_torch_threads(cfg: DictConfig) -> int:
     the DataLoader workers need: on this 2-core machine two torch threads beside two
     busy workers spin-wait on each other and a PointNet++ step took 4.3 s instead of
     0.53 s with one thread (measured, batch 4, 8192 points)."""
+    from semkp.cli import set_threads
     want = cfg.get("torch_threads", "auto")
     if want in (None, "auto"):
         devices = cfg.trainer.get("devices", 1)
         per_proc = (os.cpu_count() or 1) // (devices if isinstance(devices, int) and devices > 0 else 1)
         want = max(1, per_proc - int(OmegaConf.select(cfg, "data.num_workers", default=0) or 0))
-    torch.set_num_threads(int(want))
-    return int(want)
+    elif isinstance(want, bool) or not isinstance(want, int) or want < 1:
+        raise SemkpError(f"torch_threads={want!r}, expected auto or a positive whole number")
+    return set_threads(want, "train")  # the one place torch's thread count is set
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):

@@ -47,3 +47,25 @@ def test_a_bad_value_on_the_command_line_is_one_line_and_exit_1(tmp_path):
     assert r.returncode == 1
     assert r.stderr.strip().splitlines() == ["error: evaluate: threads=0, expected a positive whole number or null"]
     assert not (tmp_path / "o").exists()
+
+
+def _train_cfg(torch_threads, devices=1, workers=0):
+    return OmegaConf.create({"torch_threads": torch_threads, "trainer": {"devices": devices},
+                             "data": {"num_workers": workers}})
+
+
+def test_train_sets_its_threads_through_the_same_setter(torch_threads, monkeypatch):
+    from semkp.train import set_torch_threads
+    assert set_torch_threads(_train_cfg(1)) == 1 and torch.get_num_threads() == 1
+    # auto: the cores left beside the DataLoader workers, per process, at least one
+    monkeypatch.setattr("os.cpu_count", lambda: 8)
+    assert set_torch_threads(_train_cfg("auto", devices=2, workers=1)) == 3
+    assert set_torch_threads(_train_cfg(None, devices=1, workers=9)) == 1
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, "many", True])
+def test_a_bad_train_thread_count_is_named(bad, torch_threads):
+    from semkp.errors import SemkpError
+    from semkp.train import set_torch_threads
+    with pytest.raises(SemkpError, match=rf"^torch_threads={bad!r}, expected auto or a positive whole number$"):
+        set_torch_threads(_train_cfg(bad))
