@@ -1,5 +1,6 @@
 """The transfer benchmark's test collections: each moves one factor beyond the range of
-the training collection, about as far as real herds and rigs differ.
+the training collection, about as far as real herds and rigs differ; the `compound` ones
+move several of them at once, as a real herd on a real rig differs in all together.
 
 A factor is an edit of the generator config (a plain dict, semkp.synthetic's
 `GeneratorConfig.to_dict()`) of the base preset; its collection is that config's `test`
@@ -75,6 +76,23 @@ def _times(section: str, key: str, k: float) -> Callable[[dict], None]:
 
 
 WIDTH_DEPTH = ("rib_width", "hip_width", "shoulder_width", "chest_depth")
+#: The walk's coupled swings (semkp.synthetic.params: gait_coupling 1) at a 25 deg swing:
+#: each leg at 25 sin(stride moment + its quarter), so two of the four are >= 17.7 (25 / sqrt 2).
+#: The coupling takes one draw more, so these animals' later posture draws (neck, yaw,
+#: offsets) differ from the reference's; their bodies are the same.
+STRIDE = _set(posture__leg_swing=25.0, posture__gait_coupling=1.0)
+#: The single factors each compound one is made of, by name (their edits, in this order).
+HERD = ("hip_height_up", "length_up", "shape_family")
+RIG = ("crop_more", "lower_rows_down", "noise_x2", "recalibrated")
+POSTURE = ("head_raised", "yaw_10", "off_centre")
+
+
+def _edits(*names: str) -> Callable[[dict], None]:
+    """The edits of the named factors (defined above the compound ones), one after another."""
+    def edit(g: dict) -> None:
+        for n in names:
+            BY_NAME[n].edit(g)
+    return edit
 
 FACTORS: tuple[Factor, ...] = (
     Factor(REFERENCE, "reference", "the training generator's own test collection", lambda g: None),
@@ -102,6 +120,9 @@ FACTORS: tuple[Factor, ...] = (
            _set(posture__yaw=2.0, posture__yaw_center=10.0)),
     Factor("off_centre", "posture", "standing 8-12 cm off the race centre (the race permitting)",
            _set(posture__lateral_offset=0.02, posture__lateral_center=0.10)),
+    Factor("stride_long", "posture", "the four legs of one walk swinging up to 25 deg fore/aft: "
+           "two legs 17.7-25 deg from vertical at every moment (training: each leg on its own "
+           "within 17.5; the race 15-20)", STRIDE),
     # what the rig sees
     Factor("crop_more", "rig", "the background crop keeps 15 cm more of the head and the rump", _crop(0.15)),
     Factor("crop_less", "rig", "the background crop keeps 15 cm less of the head and the rump", _crop(-0.15)),
@@ -117,6 +138,14 @@ FACTORS: tuple[Factor, ...] = (
     Factor("kicked_camera", "rig", "cameras kicked after calibration (1 deg / 1 cm sd, ~2 of 17 per "
            "collection of 4 scans)", _set(collection__kick_probability=0.12, collection__kick_onset=0,
                                          collection__scans_per_collection=4)),
+    # compound: several factors at once, as a real herd on a real rig differs in all of
+    # them together; each part moves as far as its own factor above
+    Factor("compound_herd_rig", "compound", "another herd on another rig: " + " + ".join(HERD + RIG),
+           _edits(*HERD, *RIG)),
+    Factor("compound_posture", "compound", "another way of standing: " + " + ".join(POSTURE),
+           _edits(*POSTURE)),
+    Factor("compound_all", "compound", "all of them at once: " + " + ".join(HERD + RIG + POSTURE + ("stride_long",)),
+           _edits(*HERD, *RIG, *POSTURE, "stride_long")),
     Factor("randomized", "randomized", "the randomised preset's test collection (many rig builds, "
            "sensors and herds)", lambda g: None, preset="randomized"),
 )

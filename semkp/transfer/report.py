@@ -27,8 +27,9 @@ def markdown(res: dict) -> str:
     factors = res["factors"]
     out = ["# Transfer benchmark", "",
            f"{len(factors)} test collections of {res['scans_per_collection']} scans each, every one "
-           f"moving one factor beyond the `{res['preset']}` generator's training range (semkp/transfer/"
-           "collections.py); the same animals in every collection but `randomized`. Ratio: RMSE over "
+           f"moving one factor (a `compound` one several) beyond the `{res['preset']}` generator's training "
+           "range (semkp/transfer/collections.py); the same animals in every collection but `randomized` "
+           "(a coupled walk draws their neck, yaw and offsets otherwise). Ratio: RMSE over "
            f"the in-distribution collection's; **bold** above {HOLD_RATIO}. `> 10 cm`: share of "
            "keypoints more than 10 cm off. Heats: "
            + ("averaged with the mirrored scan's (semkp.models.mirror)." if res.get("mirror")
