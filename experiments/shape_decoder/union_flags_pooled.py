@@ -10,6 +10,10 @@ are not independent draws). Per pair and pooled: scans beyond 10, 8 and 6 cm, an
 of the plausibility (the decoded configuration's energy) and of the lowest peak heat as
 their flag: the transfer report's own `union_flags` (semkp.transfer.run), read from
 the run files by its `_load_raw`.
+
+A second table adds the four collections of 2026-12-24 (stride_long and the three
+compound ones, `transfer/v5_compound/`) for the six models scored on them: 24 OOD
+collections, 576 scans each.
 """
 from __future__ import annotations
 
@@ -39,6 +43,13 @@ RUNS = [
 ]
 
 
+#: the same models' runs on the collections added on 2026-12-24 (their file, by name)
+COMPOUND = {name: f"transfer/v5_compound/raw/{label}.npz" for name, label in [
+    ("PointNet++ s42 (bundled)", "pointnet2_make_train_v5_s42"), ("PointNet++ s1", "pointnet2_all_s1"),
+    ("PointNet++ s3", "pointnet2_all_s3"), ("KPConv recipe s42", "kpconv_all_occlusion_s42"),
+    ("KPConv recipe s1", "kpconv_all_occlusion_s1"), ("KPConv recipe s3", "kpconv_occblend_s3")]}
+
+
 def factors_of(path: Path) -> list:
     """The collections a run file was scored on (its key), as transfer Factors."""
     key = json.loads(str(np.load(path)["__key__"]))
@@ -65,23 +76,37 @@ def line(name: str, raw: dict, factors: list) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def main() -> None:
+def table(runs: list[tuple[str, list[str]]]) -> None:
+    """One table: per model its run files' collections together, then all models pooled."""
     print("| model (decoder of its recipe) | OOD scans | "
           + " | ".join(f"> {g:g} cm | AUROC plausibility / peak heat" for g in LIMITS) + " |")
     print("|---|---|" + "---|---|" * len(LIMITS))
     raws, factors = [], None
-    for rel, name in RUNS:
-        path = EXP / rel
-        if not path.is_file():
-            print(f"| {name} | missing: {rel} |")
+    for name, rels in runs:
+        missing = [r for r in rels if not (EXP / r).is_file()]
+        if missing:
+            print(f"| {name} | missing: {missing[0]} |")
             continue
-        factors = factors or factors_of(path)
-        raw = _load_raw(path, factors, None)
-        if raw is None:
-            raise SystemExit(f"{rel}: unkeyed, or lacks a collection of the first run file")
+        fs = [factors_of(EXP / r) for r in rels]
+        merged_f = [fs[0][0]] + [f for part in fs for f in part if f.name != REFERENCE]
+        factors = factors or merged_f
+        if [f.name for f in merged_f] != [f.name for f in factors]:
+            raise SystemExit(f"{name}: other collections than the first model's")
+        raw = {}
+        for r, part in zip(rels, fs):
+            got = _load_raw(EXP / r, part, None)
+            if got is None:
+                raise SystemExit(f"{r}: unkeyed, or lacks a collection of its own key")
+            raw.update(got)
         raws.append(raw)
         print(line(name, raw, factors))
     print(line(f"**pooled ({len(raws)} models)**", merged(raws), factors))
+
+
+def main() -> None:
+    table([(name, [rel]) for rel, name in RUNS])
+    print()
+    table([(name, [rel, COMPOUND[name]]) for rel, name in RUNS if name in COMPOUND])
 
 
 if __name__ == "__main__":

@@ -140,10 +140,14 @@ def figure(res: dict):
         for m in per[factors[0]]:
             series.append((f"{ck['label']} / {m}", [per[f][m]["ratio"] for f in factors],
                            f"C{c % 10}", shade.get(m, 1.0)))
-    # the legend goes below the axes: with several checkpoints it would cover the bars
-    rows = -(-len(series) // 4)
-    fig, ax = plt.subplots(figsize=(max(8, 0.55 * len(factors) + 3), 4.8 + 0.18 * rows),
-                           layout="constrained")
+    # the legend goes below the axes: with several checkpoints it would cover the bars;
+    # as many columns as its longest label lets fit across the figure (~0.055 in a
+    # character at font size 7, plus the swatch), so none is cut at the edge
+    width_in = max(8, 0.55 * len(factors) + 3)
+    longest = max((len(s[0]) for s in series), default=1)
+    ncol = max(1, min(4, len(series), int(width_in // (0.055 * longest + 0.45))))
+    rows = -(-len(series) // ncol)
+    fig, ax = plt.subplots(figsize=(width_in, 4.8 + 0.18 * rows), layout="constrained")
     width = 0.8 / max(1, len(series))
     x = np.arange(len(factors))
     for i, (name, vals, colour, alpha) in enumerate(series):
@@ -156,7 +160,7 @@ def figure(res: dict):
     ax.set_ylabel("RMSE / in-distribution RMSE")
     ax.set_title(f"Transfer: {res['scans_per_collection']} scans per collection "
                  f"(dashed: {HOLD_RATIO})")
-    fig.legend(fontsize=7, ncol=min(4, len(series)), loc="outside lower center")
+    fig.legend(fontsize=7, ncol=ncol, loc="outside lower center")
     return fig
 
 
