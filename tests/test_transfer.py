@@ -2,6 +2,7 @@
 whole benchmark on the tiny preset with the session's tiny checkpoint."""
 from __future__ import annotations
 
+import copy
 import json
 import sys
 from pathlib import Path
@@ -42,6 +43,49 @@ def test_each_factor_moves_its_own_part_of_the_config_only(base):
     assert (lo, hi) == pytest.approx((base["rig"]["box_y"][0] - 0.15, base["rig"]["box_y"][1] + 0.15))
     assert _config("lower_rows_down", base)["rig"]["lower_z"] == pytest.approx(base["rig"]["lower_z"] - 0.05)
     assert _config("noise_x2", base)["sensor"]["subpixel"] == pytest.approx(2 * base["sensor"]["subpixel"])
+
+
+def test_the_long_stride_is_one_walk_beyond_the_training_swing(base):
+    from semkp.synthetic.collection import draw_collection
+    g = parse_config(_config("stride_long", base))
+    d = parse_config(base)
+    amp = 1.2 * d.posture.leg_swing
+    assert g.posture.leg_swing == pytest.approx(amp) and g.posture.gait_coupling == 1.0
+    for i in range(40):
+        a = sample_animal(np.random.default_rng(i), g.animal, g.posture)
+        swing = np.abs(a.leg_swing)
+        # A sin and A cos of the stride's moment, each on two legs: the larger pair lies
+        # at A / sqrt 2 or beyond, and none past A
+        assert np.sort(swing)[-2] >= amp / np.sqrt(2) - 1e-9 and swing.max() <= amp + 1e-9
+        # the fore legs swing in antiphase, as do the hind legs (semkp.synthetic.params)
+        fore, hind = np.array(a.leg_swing)[[1, 2]], np.array(a.leg_swing)[[0, 3]]
+        assert fore.sum() == pytest.approx(0.0, abs=1e-9) and hind.sum() == pytest.approx(0.0, abs=1e-9)
+        # the same body as the reference's animal
+        assert a.hip_height == sample_animal(np.random.default_rng(i), d.animal, d.posture).hip_height
+    # the test collection's posture jitter scales both alike: the numbers the factor's
+    # line states (25.0 against the in-distribution 20.9 and the training 18.2 deg)
+    stride = draw_collection(g, "test").posture.leg_swing
+    assert stride == pytest.approx(25.0, abs=0.05) and stride / np.sqrt(2) == pytest.approx(17.7, abs=0.05)
+    assert draw_collection(d, "test").posture.leg_swing == pytest.approx(20.9, abs=0.05)
+    assert draw_collection(d, "train").posture.leg_swing == pytest.approx(18.2, abs=0.05)
+
+
+def test_a_compound_factor_is_its_parts_applied_in_turn(base):
+    from semkp.transfer.collections import HERD, POSTURE, RIG
+    g = _config("compound_all", base)
+    parts = copy.deepcopy(base)
+    for name in HERD + RIG + POSTURE + ("stride_long",):
+        BY_NAME[name].edit(parts)
+    parts["cohorts"] = {"test": 3}
+    assert g == parts
+    # the compound moved everything each of its parts moves, as that part moves it
+    for name in HERD + RIG + POSTURE:
+        one = _config(name, base)
+        for section in ("animal", "posture", "rig", "sensor", "collection"):
+            for key, v in one[section].items():
+                if v != base[section].get(key):
+                    assert g[section][key] == v, (name, section, key)
+    assert {f.group for f in FACTORS if f.name.startswith("compound_")} == {"compound"}
 
 
 def test_posture_centres_shift_the_draws_and_leave_the_default_digest(base):

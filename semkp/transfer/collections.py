@@ -76,11 +76,16 @@ def _times(section: str, key: str, k: float) -> Callable[[dict], None]:
 
 
 WIDTH_DEPTH = ("rib_width", "hip_width", "shoulder_width", "chest_depth")
-#: The walk's coupled swings (semkp.synthetic.params: gait_coupling 1) at a 25 deg swing:
-#: each leg at 25 sin(stride moment + its quarter), so two of the four are >= 17.7 (25 / sqrt 2).
-#: The coupling takes one draw more, so these animals' later posture draws (neck, yaw,
-#: offsets) differ from the reference's; their bodies are the same.
-STRIDE = _set(posture__leg_swing=25.0, posture__gait_coupling=1.0)
+#: The walk's coupled swings (semkp.synthetic.params: gait_coupling 1) at 1.2x the base's
+#: swing range (17.5 -> 21 deg in the default's config): each leg at A sin(stride moment +
+#: its quarter), so at every moment two legs are at A / sqrt 2 or beyond. The collection's
+#: posture jitter multiplies every range alike: in the default's test collection A is
+#: 25.0 deg, so two legs are 17.7-25 deg from vertical, where the in-distribution
+#: collection's legs swing within 20.9 each on its own and the training collection's
+#: within 18.2 (the race's walking cattle: 15-20). The coupling takes one draw more, so
+#: these animals' later posture draws (neck, yaw, offsets) differ from the reference's;
+#: their bodies are the same.
+STRIDE = _both(_times("posture", "leg_swing", 1.2), _set(posture__gait_coupling=1.0))
 #: The single factors each compound one is made of, by name (their edits, in this order).
 HERD = ("hip_height_up", "length_up", "shape_family")
 RIG = ("crop_more", "lower_rows_down", "noise_x2", "recalibrated")
@@ -120,9 +125,9 @@ FACTORS: tuple[Factor, ...] = (
            _set(posture__yaw=2.0, posture__yaw_center=10.0)),
     Factor("off_centre", "posture", "standing 8-12 cm off the race centre (the race permitting)",
            _set(posture__lateral_offset=0.02, posture__lateral_center=0.10)),
-    Factor("stride_long", "posture", "the four legs of one walk swinging up to 25 deg fore/aft: "
-           "two legs 17.7-25 deg from vertical at every moment (training: each leg on its own "
-           "within 17.5; the race 15-20)", STRIDE),
+    Factor("stride_long", "posture", "the four legs of one walk at 1.2x the swing range: two legs "
+           "17.7-25 deg from vertical at every moment (in distribution: each leg on its own within "
+           "20.9, training 18.2; the race 15-20)", STRIDE),
     # what the rig sees
     Factor("crop_more", "rig", "the background crop keeps 15 cm more of the head and the rump", _crop(0.15)),
     Factor("crop_less", "rig", "the background crop keeps 15 cm less of the head and the rump", _crop(-0.15)),
