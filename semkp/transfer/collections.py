@@ -126,8 +126,8 @@ FACTORS: tuple[Factor, ...] = (
     Factor("off_centre", "posture", "standing 8-12 cm off the race centre (the race permitting)",
            _set(posture__lateral_offset=0.02, posture__lateral_center=0.10)),
     Factor("stride_long", "posture", "the four legs of one walk at 1.2x the swing range: two legs "
-           "17.7-25 deg from vertical at every moment (in distribution: each leg on its own within "
-           "20.9, training 18.2; the race 15-20)", STRIDE),
+           "17.7-25 deg from vertical at every moment in the default's test collection (in "
+           "distribution: each leg on its own within 20.9, training 18.2; the race 15-20)", STRIDE),
     # what the rig sees
     Factor("crop_more", "rig", "the background crop keeps 15 cm more of the head and the rump", _crop(0.15)),
     Factor("crop_less", "rig", "the background crop keeps 15 cm less of the head and the rump", _crop(-0.15)),
