@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semkp.transfer.collections import BY_NAME, REFERENCE
+from semkp.transfer.collections import BY_NAME, REFERENCE, Factor
 from semkp.transfer.run import _load_raw, union_flags
 
 import union_flags_pooled as ufp
@@ -49,9 +49,9 @@ def model_raw(name: str) -> tuple[dict, list, bool]:
         raw[c if c not in FAILING else c + "_24"] = v
     for c in FAILING:
         raw[c] = r96[c]
-    factors = [BY_NAME[REFERENCE]] + [f for f in old_f if f.name != REFERENCE]
-    names = [f.name for f in factors] + [c for c in raw if c not in {f.name for f in factors}]
-    from semkp.transfer.collections import Factor
+    # union_flags reads each factor's name only: a 24-scan collection kept beside its
+    # 96-scan version gets a stand-in Factor under its own key
+    names = [f.name for f in old_f] + [c for c in raw if c not in {f.name for f in old_f}]
     factors = [BY_NAME.get(n) or Factor(n, "compound", "", lambda g: None) for n in names]
     return raw, factors, same
 
