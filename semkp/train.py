@@ -67,9 +67,10 @@ def set_torch_threads(cfg: DictConfig) -> int:
         devices = cfg.trainer.get("devices", 1)
         per_proc = (os.cpu_count() or 1) // (devices if isinstance(devices, int) and devices > 0 else 1)
         want = max(1, per_proc - int(OmegaConf.select(cfg, "data.num_workers", default=0) or 0))
-    elif isinstance(want, bool) or not isinstance(want, int) or want < 1:
-        raise SemkpError(f"torch_threads={want!r}, expected auto or a positive whole number")
-    return set_threads(want, "train")  # the one place torch's thread count is set
+    try:  # the one place torch's thread count is checked and set
+        return set_threads(want, "train")
+    except ValueError:  # train's key takes `auto` where the inference apps take null
+        raise SemkpError(f"torch_threads={want!r}, expected auto or a positive whole number") from None
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):

@@ -76,9 +76,9 @@ def main(base_path: str, cand_path: str, others: dict[str, str]) -> None:
     print(f"- OOD sets: candidate better beyond the interval on "
           f"{sum(rows[c]['verdict'] == 'better' for c in ood)}, worse on "
           f"{sum(rows[c]['verdict'] == 'worse' for c in ood)} of {len(ood)}")
-    # Two views with the multiplicity of 20 sets accounted for (reported, not a test's
-    # rule unless a pre-registration names them): each set at the Bonferroni level
-    # 1 - 0.05 / 20, and all OOD scans pooled into one paired interval.
+    # Two views with the multiplicity of the OOD sets accounted for (reported, not a
+    # test's rule unless a pre-registration names them): each set at the Bonferroni level
+    # 1 - 0.05 / (number of sets), and all OOD scans pooled into one paired interval.
     strict = {c: paired_difference(base[c, "shape"], cand[c, "shape"], level=1 - 0.05 / len(ood)) for c in ood}
     print(f"- OOD sets beyond a Bonferroni interval ({100 * (1 - 0.05 / len(ood)):.2f} %): better on "
           f"{sum(strict[c]['verdict'] == 'better' for c in ood)}, worse on "

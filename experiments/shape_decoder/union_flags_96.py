@@ -18,12 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from semkp.transfer.collections import BY_NAME, REFERENCE, Factor
-from semkp.transfer.run import _load_raw, union_flags
+from semkp.transfer.run import _load_raw
 
 import union_flags_pooled as ufp
 
 EXP = Path(__file__).resolve().parent.parent
-LIMITS = (10.0, 8.0, 6.0)
 RECIPES = {"PointNet++ recipe": ("PointNet++ s42 (bundled)", "PointNet++ s1", "PointNet++ s3"),
            "KPConv recipe": ("KPConv recipe s42", "KPConv recipe s1", "KPConv recipe s3")}
 FAILING = ("stride_long", "compound_all")
@@ -56,20 +55,8 @@ def model_raw(name: str) -> tuple[dict, list, bool]:
     return raw, factors, same
 
 
-def row(name: str, raw: dict, factors: list) -> str:
-    cells = [name]
-    for limit in LIMITS:
-        f = union_flags({name: raw}, factors, limit_cm=limit)[name]
-        if limit == LIMITS[0]:
-            cells.append(str(f["n_scans"]))
-        cells.append(str(f["n_bad"]))
-        cells.append(f"{f['auroc_plausibility']:.3f} / {f['auroc_peak_heat']:.3f}" if f["n_bad"] else "-")
-    return "| " + " | ".join(cells) + " |"
-
-
 def main() -> None:
-    print("| model | OOD scans | " + " | ".join(f"> {g:g} cm | AUROC plausibility / peak heat" for g in LIMITS) + " |")
-    print("|---|---|" + "---|---|" * len(LIMITS))
+    ufp.header("model")
     for recipe, models in RECIPES.items():
         raws, factors = [], None
         for m in models:
@@ -77,8 +64,8 @@ def main() -> None:
             factors = factors or fs
             assert [f.name for f in fs] == [f.name for f in factors]
             raws.append(raw)
-            print(row(m + ("" if same else " (24-scan versions kept beside)"), raw, fs))
-        print(row(f"**{recipe}, 3 seeds pooled**", ufp.merged(raws), factors))
+            print(ufp.line(m + ("" if same else " (24-scan versions kept beside)"), raw, fs))
+        print(ufp.line(f"**{recipe}, 3 seeds pooled**", ufp.merged(raws), factors))
 
 
 if __name__ == "__main__":

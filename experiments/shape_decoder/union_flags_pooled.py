@@ -76,11 +76,16 @@ def line(name: str, raw: dict, factors: list) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def table(runs: list[tuple[str, list[str]]]) -> None:
-    """One table: per model its run files' collections together, then all models pooled."""
-    print("| model (decoder of its recipe) | OOD scans | "
+def header(first: str = "model (decoder of its recipe)") -> None:
+    """The two header lines of a table of `line`s."""
+    print(f"| {first} | OOD scans | "
           + " | ".join(f"> {g:g} cm | AUROC plausibility / peak heat" for g in LIMITS) + " |")
     print("|---|---|" + "---|---|" * len(LIMITS))
+
+
+def table(runs: list[tuple[str, list[str]]]) -> None:
+    """One table: per model its run files' collections together, then all models pooled."""
+    header()
     raws, factors = [], None
     for name, rels in runs:
         missing = [r for r in rels if not (EXP / r).is_file()]
