@@ -14,6 +14,7 @@ threads: null           # torch threads: null = every core; 1 for jobs run side 
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`
 shape_refine: null      # m^2, the shape decoder's joint refinement (e.g. 0.001); null: the checkpoint's (docs/shape.md)
+missing_cameras: null   # true / false: the shape decoder's missing-camera reading over the checkpoint's (docs/shape.md); null: the checkpoint's
 heat_fit: null          # m, the shape decoder's heat fit radius (0: off); null: the checkpoint's (docs/shape.md)
 low_confidence: null    # flag keypoints whose peak heat is below; null: the checkpoint's calibrated
                         # threshold (semkp.robustness calibrate), else 0.6 (paper: 0.79 seen, 0.45 poorly seen)

@@ -30,6 +30,7 @@ threads: null           # torch threads: null = every core; 1 for jobs run side 
 min_points: null        # as predict
 mirror: true             # heats averaged with the mirrored scan's (semkp.models.mirror); false: the single pass
 shape_refine: null       # m^2, the shape decoder's joint refinement (e.g. 0.001); null: each checkpoint's (docs/shape.md)
+missing_cameras: null   # true / false: the shape decoder's missing-camera reading over the checkpoint's (docs/shape.md); null: the checkpoint's
 heat_fit: null           # m, the shape decoder's heat fit radius (0: off); null: each checkpoint's (docs/shape.md)
 method: auto         # auto: shape when the checkpoint carries a keypoint shape model (semkp.shape), else refined | refined | argmax (the paper) | shape
 radius: 0.03            # m, neighbourhood of `refined`

@@ -22,6 +22,7 @@ build_sigma: 0.1    # the shape model's covariance widened by a per-axis scale o
 refine: true        # also choose the joint refinement's variance (shape_refine, m^2) on validation; false: none (docs/shape.md)
 fit: true           # also choose the heat fit's radius (heat_fit, m) on validation, with the refinement's variance; false: none (docs/shape.md)
 fit_peak: local     # the heat fit reads heats against the hottest point near the keypoint (local), with the peak height free (free), free only where a keypoint lost its support (hole), or both blended, the free share chosen on validation (blend; docs/shape.md)
+cameras: true       # also store the rig's camera table from the validation scans, for the missing-camera reading (docs/shape.md); false: none
 bundle: false       # ckpt=pretrained only: rewrite the bundled file semkp/pretrained/model.pt
 device: cpu
 threads: null           # torch threads: null = every core; 1 for jobs run side by side

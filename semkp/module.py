@@ -76,7 +76,7 @@ class KeypointModule(L.LightningModule):
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
                  shape_refine: bool, shape_fit: bool, shape_build_sigma: float, shape_fit_peak: str,
-                 meta: dict | None = None):
+                 shape_cameras: bool, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -243,6 +243,7 @@ class KeypointModule(L.LightningModule):
                                           mirror=self._test_perm is not None,
                                           refine=bool(self.hparams.shape_refine),
                                           heat_fit=bool(self.hparams.shape_fit),
+                                          cameras=bool(self.hparams.shape_cameras),
                                           build_sigma=check_build_sigma(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)
@@ -307,7 +308,7 @@ class KeypointModule(L.LightningModule):
         self.test_kp.update(heat, batch["points"], batch["keypoints"])
         self.test_kp_refined.update(heat, batch["points"], batch["keypoints"])
         if self.test_kp_shape.decoder is not None:
-            self.test_kp_shape.update(heat, batch["points"], batch["keypoints"])
+            self.test_kp_shape.update(heat, batch["points"], batch["keypoints"], batch.get("camera"))
         self.log("test/loss", self.test_loss, on_step=False, on_epoch=True, batch_size=b)
 
     def on_test_epoch_end(self) -> None:

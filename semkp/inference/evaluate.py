@@ -66,9 +66,11 @@ def methods_of(decoder=None) -> tuple[str, ...]:
 
 @torch.inference_mode()
 def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
-                 keypoints: torch.Tensor, radius: float = DEFAULT_RADIUS, decoder=None) -> dict:
+                 keypoints: torch.Tensor, radius: float = DEFAULT_RADIUS, decoder=None,
+                 camera=None) -> dict:
     """One scan's raw numbers. heat, target (n, m); points (n, 3) m; keypoints (m, 3) m;
-    decoder: the checkpoint's semkp.shape.ShapeDecoder or None.
+    decoder: the checkpoint's semkp.shape.ShapeDecoder or None; camera (n,): each point's
+    camera id, for the decoder's missing-camera reading (None: none).
 
     Returns errors {method: (m,) cm} and predicted {method: (m, 3) m} for every method of
     methods_of(decoder), confidence (m,), heat_mse (the scan's mean squared heat error),
@@ -79,7 +81,7 @@ def scan_metrics(heat: torch.Tensor, points: torch.Tensor, target: torch.Tensor,
     out = {"errors": {}, "predicted": {}}
     for method in methods_of(decoder):
         if method == "shape":
-            d = decoder.decode(h, p, radius)[0]
+            d = decoder.decode(h, p, radius, None if camera is None else np.asarray(camera)[None])[0]
             kp = torch.from_numpy(d.keypoints).to(p)
             out["plausibility"], out["shape_d2"], out["placed"] = float(d.energy), float(d.d2), d.placed
         else:
@@ -99,7 +101,14 @@ def item_metrics(predictor: Predictor, item: dict, rows: np.ndarray, radius: flo
     pts = torch.from_numpy(item["points"][rows]).to(dev)
     heat = predictor.heat(pts[None])[0]
     return scan_metrics(heat, pts, torch.from_numpy(item["target"][rows]).to(dev),
-                        torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder)
+                        torch.from_numpy(item["keypoints"]).to(dev), radius, predictor.decoder,
+                        _item_camera(item, rows))
+
+
+def _item_camera(item: dict, rows: np.ndarray) -> np.ndarray | None:
+    """The camera ids (k,) of a dataset item's input rows, None when it has none."""
+    cam = item.get("camera")
+    return None if cam is None else np.asarray(cam)[rows]
 
 
 def scan_flags(per_scan_rmse: np.ndarray, conf: np.ndarray, plausibility: np.ndarray | None,
@@ -316,6 +325,7 @@ def evaluate_dataset(predictor: Predictor, dataset, out_dir: Path, title: str = 
         "failed": failed, "method": method, "radius_m": float(radius),
         "shape_refine_m2": predictor.shape_refine, "heat_fit_m": predictor.heat_fit,
         "heat_fit_peak": predictor.heat_fit_peak, "heat_fit_share": predictor.heat_fit_share,
+        "missing_cameras": predictor.missing_cameras,
         "pck_cm": [float(r) for r in pck_cm], **summary, "extraction": extraction,
         "best": [rows[i]["name"] for i in best], "worst": [rows[i]["name"] for i in worst],
         "scan_flags": scan_flags(per_scan_rmse, conf, plaus, shape_d2=d2),
@@ -377,8 +387,7 @@ def evaluate(cfg) -> dict:
     if not radius > 0:
         raise SemkpError(f"radius={radius}: expected a positive number of metres")
     predictor = load_model(cfg.ckpt, cfg.device, cfg.get("min_points"), mirror=bool(cfg.get("mirror", True)))
-    predictor.set_shape_refine(cfg.get("shape_refine"))
-    predictor.set_heat_fit(cfg.get("heat_fit"))
+    predictor.set_decoder_overrides(cfg.get("shape_refine"), cfg.get("heat_fit"), cfg.get("missing_cameras"))
     print(model_line(predictor), file=sys.stderr)
     low = parse_low_confidence(cfg.get("low_confidence"))
     if cfg.get("input") not in (None, ""):

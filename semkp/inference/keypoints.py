@@ -96,9 +96,10 @@ def resolve_method(method: str, decoder=None) -> str:
 
 
 def extract_keypoints(heat: torch.Tensor, points: torch.Tensor, method: str = "argmax",
-                      radius: float = DEFAULT_RADIUS, decoder=None) -> torch.Tensor:
+                      radius: float = DEFAULT_RADIUS, decoder=None, camera=None) -> torch.Tensor:
     """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) by `method` (METHODS, or
-    `auto`); `decoder`: the checkpoint's semkp.shape.ShapeDecoder, for `shape`."""
+    `auto`); `decoder`: the checkpoint's semkp.shape.ShapeDecoder, for `shape`; camera
+    (B, n): each point's camera id, for the decoder's missing-camera reading (None: none)."""
     method = resolve_method(method, decoder)
     if method == "argmax":
         return argmax_keypoints(heat, points)
@@ -106,15 +107,15 @@ def extract_keypoints(heat: torch.Tensor, points: torch.Tensor, method: str = "a
         raise SemkpError(f"keypoint radius = {radius}: expected a positive number of metres")
     if method == "refined":
         return refined_keypoints(heat, points, radius)
-    return decoder.keypoints(heat, points, radius)
+    return decoder.keypoints(heat, points, radius, camera)
 
 
 def keypoint_errors_cm(heat: torch.Tensor, points: torch.Tensor, keypoints: torch.Tensor,
                        method: str = "argmax", radius: float = DEFAULT_RADIUS,
-                       decoder=None) -> torch.Tensor:
+                       decoder=None, camera=None) -> torch.Tensor:
     """The one keypoint error of semkp: heat (B, n, m), points (B, n, 3) m, annotated
     keypoints (B, m, 3) m -> (B, m) float64 centimetres, |extracted - annotated| with the
-    keypoints extracted by `method`. Training's test metrics (semkp.inference.metrics.KeypointError)
+    keypoints extracted by `method` (camera (B, n) as extract_keypoints). Training's test metrics (semkp.inference.metrics.KeypointError)
     and semkp.inference.evaluate both call it, so they agree on the same checkpoint and scans."""
-    kp = extract_keypoints(heat.float(), points.float(), method, radius, decoder)
+    kp = extract_keypoints(heat.float(), points.float(), method, radius, decoder, camera)
     return (kp.float() - keypoints.float()).norm(dim=-1).double() * 100.0

@@ -39,9 +39,12 @@ class KeypointError(Metric):
         self.add_state("hits", torch.zeros(len(self.pck_cm), dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("count", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
 
-    def update(self, heat: torch.Tensor, points: torch.Tensor, keypoints: torch.Tensor) -> None:
-        """heat (B,n,m), points (B,n,3) metres, keypoints (B,m,3) metres."""
-        err = keypoint_errors_cm(heat, points, keypoints, self.method, self.radius, self.decoder)  # (B, m) cm
+    def update(self, heat: torch.Tensor, points: torch.Tensor, keypoints: torch.Tensor,
+               camera: torch.Tensor | None = None) -> None:
+        """heat (B,n,m), points (B,n,3) metres, keypoints (B,m,3) metres; camera (B,n) each
+        point's camera id (the shape decoder reads missing cameras from it; None: not)."""
+        err = keypoint_errors_cm(heat, points, keypoints, self.method, self.radius, self.decoder,
+                                 camera)  # (B, m) cm
         self.sq_sum += err.square().sum(0)
         self.count += err.shape[0]
         radii = torch.tensor(self.pck_cm, dtype=err.dtype, device=err.device)

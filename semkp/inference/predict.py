@@ -145,6 +145,8 @@ class ScanPrediction:
     plausibility: float | None = None  # the decoder's energy of the keypoints (None: no shape model)
     shape_d2: float | None = None      # their d2 under the shape model alone (None: none)
     placed: np.ndarray | None = None   # (m,) bool: placed from the others (method shape)
+    missing_cameras: list | None = None  # the rig's cameras with no point in the scan, as the
+                                         # shape decoder read them (None: not read)
 
 
 def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radius: float,
@@ -176,6 +178,7 @@ def prediction_json(p: ScanPrediction, schema: KeypointSchema, method: str, radi
             "heat_fit_share": heat_fit_share if p.method == "shape" and heat_fit else None,
             "plausibility": None if p.plausibility is None else round(float(p.plausibility), 4),
             "shape_d2": None if p.shape_d2 is None else round(float(p.shape_d2), 4),
+            "missing_cameras": p.missing_cameras,
             "low_confidence_threshold": float(threshold),
             "low_confidence_source": threshold_source, "tta": int(p.tta), "mirror": bool(p.mirror),
             "any_low_confidence": any(k["low_confidence"] for k in kps),
@@ -237,11 +240,12 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
     method, radius, seed = o["method"], float(o["radius"]), int(o["seed"])
     full_cloud, tta, tta_fraction, tta_mirror = (bool(o["full_cloud"]), int(o["tta"]),
                                                  float(o["tta_fraction"]), bool(o["tta_mirror"]))
-    points, _ = read_points(path)
+    points, camera = read_points(path)
     rows = input_rows(len(points), path.stem, predictor.n_points, predictor.min_points, seed, path)
     t0 = time.perf_counter()
     pts = points[rows]
-    r = predict_views(predictor, pts, tta, tta_fraction, tta_mirror, seed, path.stem, method, radius)
+    r = predict_views(predictor, pts, tta, tta_fraction, tta_mirror, seed, path.stem, method, radius,
+                      None if camera is None else camera[rows])
     heat, peak = r["heat"], r["peak"]
     if full_cloud and len(rows) < len(points):
         heat, peak, pts = spread_heat(points, rows, heat), rows[peak], points
@@ -250,7 +254,7 @@ def predict_scan(predictor: Predictor, path: Path, **options) -> ScanPrediction:
                           n_input=len(points), n_used=len(rows), seconds=time.perf_counter() - t0,
                           spread=r["spread"], tta=r["k"], mirror=bool(predictor.mirror), method=r["method"],
                           plausibility=r["plausibility"], shape_d2=r.get("shape_d2"),
-                          placed=r["placed"])
+                          placed=r["placed"], missing_cameras=r.get("missing_cameras"))
 
 
 @dataclass
@@ -275,7 +279,8 @@ def default_out_dir(inp: Path) -> Path:
 
 #: conf/predict.yaml's keys that are options of predict_path (the others name the inputs).
 OPTIONS = ("device", "method", "radius", "low_confidence", "seed", "min_points", "png",
-           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror", "shape_refine", "heat_fit")
+           "progress", "full_cloud", "tta", "tta_fraction", "tta_mirror", "mirror", "shape_refine", "heat_fit",
+           "missing_cameras")
 
 
 def predict_options(**given) -> dict:
@@ -293,7 +298,8 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
                  log=print, **options) -> PredictSummary:
     """Predict every scan of `inp` with the checkpoint; see the module docstring.
     `options`: any of OPTIONS (device, method, radius, low_confidence, seed, min_points,
-    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror, shape_refine, heat_fit); the others take
+    png, progress, full_cloud, tta, tta_fraction, tta_mirror, mirror, shape_refine, heat_fit,
+    missing_cameras); the others take
     conf/predict.yaml's values. low_confidence None: the checkpoint's calibrated
     threshold, else 0.6. Raises SemkpError when nothing can run (checkpoint, input path,
     options)."""
@@ -314,8 +320,7 @@ def predict_path(ckpt: str | Path, inp: str | Path, out: str | Path | None = Non
         raise SemkpError(f"tta_fraction={tta_fraction}: expected a share in (0, 1]")
     files = find_inputs(inp)
     predictor = load_model(ckpt, device, min_points, mirror=bool(o["mirror"]))
-    predictor.set_shape_refine(o["shape_refine"])
-    predictor.set_heat_fit(o["heat_fit"])
+    predictor.set_decoder_overrides(o["shape_refine"], o["heat_fit"], o["missing_cameras"])
     log(model_line(predictor))
     predictor.method_of(method)  # method=shape without a shape model: one line, before any scan
     threshold, source = low_confidence_of(predictor.meta, low_confidence)

@@ -196,7 +196,20 @@ class Predictor:
         the checkpoint's stored value; None keeps it. SemkpError as set_shape_refine."""
         self._set_decoder_setting("heat_fit", value, "a radius in metres (>= 0; 0: off)")
 
-    def _set_decoder_setting(self, name: str, value, expected: str) -> None:
+    def set_missing_cameras(self, value) -> None:
+        """A command's `missing_cameras=` (true / false: the shape decoder's missing-camera
+        reading, docs/shape.md) over the checkpoint's; None keeps it. SemkpError (naming the
+        checkpoint) without a shape decoder or for a value that is not true or false."""
+        self._set_decoder_setting("missing_cameras", value, "true or false", _truth)
+
+    def set_decoder_overrides(self, shape_refine=None, heat_fit=None, missing_cameras=None) -> None:
+        """A command's shape-decoder overrides at once (set_shape_refine, set_heat_fit,
+        set_missing_cameras); None keeps the checkpoint's value."""
+        self.set_shape_refine(shape_refine)
+        self.set_heat_fit(heat_fit)
+        self.set_missing_cameras(missing_cameras)
+
+    def _set_decoder_setting(self, name: str, value, expected: str, parse=float) -> None:
         if value in (None, "", "null"):
             return
         from dataclasses import replace
@@ -205,11 +218,19 @@ class Predictor:
             raise SemkpError(f"{name}={value}: the checkpoint has no shape decoder "
                              "(python -m semkp.shape fits one)", self.path)
         try:
-            number = float(value)
+            parsed = parse(value)
         except (TypeError, ValueError):
             raise SemkpError(f"{name}={value}: expected {expected}") from None
         self.decoder = ShapeDecoder(self.decoder.model,
-                                    replace(self.decoder.settings, **{name: number}).check())
+                                    replace(self.decoder.settings, **{name: parsed}).check())
+
+    @property
+    def missing_cameras(self) -> bool | None:
+        """Whether the decoder reads missing cameras: True (its table stored and on),
+        False (stored, switched off), None (no decoder or no table)."""
+        if self.decoder is None or self.decoder.settings.camera_ids is None:
+            return None
+        return bool(self.decoder.settings.missing_cameras)
 
     def method_of(self, method: str) -> str:
         """A `method=` value -> the extraction used (`auto`: shape if this checkpoint
@@ -218,37 +239,54 @@ class Predictor:
 
     @torch.inference_mode()
     def keypoints_of(self, heat: torch.Tensor, points: torch.Tensor, method: str = "auto",
-                     radius: float = DEFAULT_RADIUS) -> dict:
+                     radius: float = DEFAULT_RADIUS, camera: np.ndarray | None = None) -> dict:
         """heat (1, n, m), points (1, n, 3) -> dict: keypoints (m, 3), method (the one
         used), plausibility (the configuration's energy under the shape decoder,
         semkp.shape.decode: -log heat + weight * d2 / 2, higher is less plausible; None
         without a shape model), shape_d2 (its d2 under the shape model alone; None
         without one) and placed (m,) bool (keypoints placed from the others by the
-        shape decoder)."""
+        shape decoder). camera (n,): each point's camera id; the shape decoder reads the
+        rig's missing cameras from it (docs/shape.md), and missing_cameras lists them
+        (None: not read, no camera table or no ids; always None for argmax and refined)."""
         method = self.method_of(method)
         m = heat.shape[-1]
         if method == "shape":
-            d = self.decoder.decode(heat, points, radius)[0]
+            cam = None if camera is None else np.asarray(camera).reshape(1, -1)
+            d = self.decoder.decode(heat, points, radius, cam)[0]
             return {"keypoints": d.keypoints.astype(np.float32), "method": method,
                     "plausibility": float(d.energy), "shape_d2": float(d.d2),
-                    "placed": d.placed.copy()}
+                    "placed": d.placed.copy(),
+                    "missing_cameras": self.decoder.settings.missing_ids(camera)}
         kp = extract_keypoints(heat, points, method, radius)[0].float().cpu().numpy()
         energy = d2 = None
         if self.decoder is not None:
             energy, d2 = self.decoder.score(kp, confidence(heat)[0].double().cpu().numpy())
         return {"keypoints": kp, "method": method, "plausibility": energy, "shape_d2": d2,
-                "placed": np.zeros(m, dtype=bool)}
+                "placed": np.zeros(m, dtype=bool), "missing_cameras": None}
 
     @torch.inference_mode()
     def predict(self, points: np.ndarray, method: str = "auto",
-                radius: float = DEFAULT_RADIUS) -> dict:
+                radius: float = DEFAULT_RADIUS, camera: np.ndarray | None = None) -> dict:
         """points (n, 3) -> dict: heat (n, m), confidence (m,), peak (m,), and
-        keypoints_of's keypoints (m, 3), method, plausibility, placed."""
+        keypoints_of's keypoints (m, 3), method, plausibility, placed, missing_cameras
+        (camera (n,): each point's camera id, or None)."""
         x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None].to(self.device)
         h = self.heat(x)
-        return {"heat": h[0].float().cpu().numpy(), **self.keypoints_of(h, x, method, radius),
+        return {"heat": h[0].float().cpu().numpy(), **self.keypoints_of(h, x, method, radius, camera),
                 "confidence": confidence(h)[0].cpu().numpy(),
                 "peak": peak_index(h)[0].cpu().numpy()}
+
+
+def _truth(value) -> bool:
+    """true / false (bool, or a word of a command line) -> bool; ValueError otherwise."""
+    if isinstance(value, bool):
+        return value
+    v = str(value).strip().lower()
+    if v in ("true", "1", "yes", "on"):
+        return True
+    if v in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(value)
 
 
 def resolve_device(device: str | None) -> torch.device:

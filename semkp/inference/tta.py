@@ -39,18 +39,19 @@ def mirror_x(points: np.ndarray, centre_x: float) -> np.ndarray:
 
 def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = DEFAULT_FRACTION,
                   mirror: bool = True, seed: int = 0, name: str = "", method: str = "auto",
-                  radius: float = DEFAULT_RADIUS) -> dict:
+                  radius: float = DEFAULT_RADIUS, camera: np.ndarray | None = None) -> dict:
     """points (n, 3) -> dict as `Predictor.predict` (heat (n, m), keypoints (m, 3),
     confidence (m,), peak (m,)) plus views (K, m, 3) each view's keypoints, spread (m,)
     metres, k, and single: view 0's own `Predictor.predict` dict (the single pass).
-    Views are seeded by (seed, name, view)."""
+    Views are seeded by (seed, name, view). camera (n,): each point's camera id, for the
+    shape decoder's missing-camera reading (None: none)."""
     import torch
 
     k = int(k)
     if k < 1:
         from semkp.errors import SemkpError
         raise SemkpError(f"tta={k}: expected a number of views >= 1")
-    first = predictor.predict(points, method, radius)
+    first = predictor.predict(points, method, radius, camera)
     if k == 1:
         return {**first, "views": first["keypoints"][None], "spread": np.zeros(len(first["confidence"])),
                 "k": 1, "single": first}
@@ -69,7 +70,8 @@ def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = D
         rows = np.sort(rng.choice(n, keep, replace=False))
         flip = mirror and v % 2 == 1
         pts = points[rows]
-        r = predictor.predict(mirror_x(pts, cx) if flip else pts, method, radius)
+        r = predictor.predict(mirror_x(pts, cx) if flip else pts, method, radius,
+                              None if camera is None else np.asarray(camera)[rows])
         heat, kp = r["heat"], r["keypoints"]
         if flip:  # channel j of the mirrored animal is keypoint perm[j] of this one
             heat, kp = heat[:, perm], mirror_x(kp[perm], cx)
@@ -80,6 +82,6 @@ def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = D
     h = torch.from_numpy(heat)[None]
     x = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32))[None]
     views = np.stack(views)
-    return {"heat": heat, **predictor.keypoints_of(h, x, method, radius),
+    return {"heat": heat, **predictor.keypoints_of(h, x, method, radius, camera),
             "confidence": confidence(h)[0].numpy(), "peak": peak_index(h)[0].numpy(),
             "views": views, "spread": keypoint_spread(views), "k": k, "single": first}

@@ -84,8 +84,7 @@ def _predictors(cfg) -> list[Predictor]:
     preds = [load_model(c, cfg.get("device", "cpu"), cfg.get("min_points"), mirror=bool(cfg.get("mirror", True)))
              for c in _checkpoints(cfg)]
     for p in preds:  # the shape decoder's joint refinement over each checkpoint's own
-        p.set_shape_refine(cfg.get("shape_refine"))
-        p.set_heat_fit(cfg.get("heat_fit"))
+        p.set_decoder_overrides(cfg.get("shape_refine"), cfg.get("heat_fit"), cfg.get("missing_cameras"))
     names = {p.schema.names for p in preds}
     if len(names) > 1:
         raise SemkpError("the checkpoints have different keypoint schemas; compare them "

@@ -124,7 +124,7 @@ def score_input(predictor: Predictor, scan: Scan, truth: np.ndarray, opt: Option
     rows = input_rows(scan.n, name, predictor.n_points, predictor.min_points, opt.seed)
     pts = scan.points[rows]
     r = predict_views(predictor, pts, opt.tta, opt.tta_fraction, opt.tta_mirror, opt.seed,
-                      name, opt.method, opt.radius)
+                      name, opt.method, opt.radius, scan.camera[rows])
     single = r["single"]
     err = lambda kp: np.linalg.norm(kp.astype(np.float64) - truth, axis=1) * 100.0
     out = {"errors": err(single["keypoints"]), "confidence": single["confidence"].astype(np.float64),

@@ -33,6 +33,13 @@
    its heat within that radius (semkp.shape.heat_fit: every nearby point's heat says
    how far it is from the keypoint), which places it between points, or in a hole, where
    the heat-weighted mean of the refinement cannot. Radius chosen on validation too.
+5. Missing cameras (semkp.shape.cameras; the checkpoint's `camera_ids` and
+   `camera_share`, fitted on the clean validation scans): where the scan's camera ids
+   show cameras of the rig with no point, each keypoint's expected loss is their summed
+   share of its points. A keypoint losing at least `missing_free` is fitted with the
+   free peak; one losing at least `missing_alone` is weighted `missing_weight` in the
+   joint refinement (left to the shape model). A scan with every camera, or without
+   camera ids, decodes as without the reading.
 """
 from __future__ import annotations
 
@@ -44,6 +51,8 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
+from semkp.shape.cameras import (MISSING_ALONE, MISSING_FREE, MISSING_WEIGHT, check_shares, expected_loss,
+                                 missing_mask)
 from semkp.shape.heat_fit import HOLE_SUPPORT, check_peak, check_share, check_support, fit_keypoints
 from semkp.shape.model import ShapeModel
 
@@ -90,6 +99,15 @@ class DecoderSettings:
     heat_fit_share: float = 0.0    # peak "blend": the free-peak fit's share of each keypoint,
                                    # (1 - share) x_local + share x_free (semkp.shape.fit
                                    # chooses it on the clean validation scans)
+    camera_ids: list | None = None   # the rig's cameras (ids seen in the clean validation
+                                     # scans; None: no camera reading, semkp.shape.cameras)
+    camera_share: list | None = None # (m, C): each keypoint's mean share of its points
+                                     # within 10 cm per camera of camera_ids
+    missing_cameras: bool = True     # read the missing cameras where the table is stored
+                                     # (a command's missing_cameras=false turns it off)
+    missing_free: float = MISSING_FREE    # a keypoint losing this share: free-peak heat fit
+    missing_alone: float = MISSING_ALONE  # ... this share: left to the shape model, its
+    missing_weight: float = MISSING_WEIGHT  # observation weighted so in the refinement
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -108,7 +126,27 @@ class DecoderSettings:
         if self.heat_fit_peak == "hole" and self.heat_fit > 0:
             check_support(self.support_ref, self.hole_support, who="shape decoder")
         check_share(self.heat_fit_share, who="shape decoder")
+        check_shares(self.camera_ids, self.camera_share)
+        if not (0 < self.missing_free <= 1 and 0 < self.missing_alone <= 1 and 0 < self.missing_weight <= 1):
+            raise SemkpError(f"shape decoder: missing_free = {self.missing_free}, missing_alone = "
+                             f"{self.missing_alone}, missing_weight = {self.missing_weight}, expected each in (0, 1]")
         return self
+
+    def camera_loss(self, camera) -> np.ndarray | None:
+        """A scan's camera ids (n,) -> each keypoint's expected loss (m,) from the rig's
+        cameras it misses (semkp.shape.cameras.expected_loss), or None where the reading
+        is off or does not apply (no table, no ids, no camera missing)."""
+        if not self.missing_cameras or self.camera_ids is None:
+            return None
+        return expected_loss(self.camera_ids, self.camera_share, camera)
+
+    def missing_ids(self, camera) -> list | None:
+        """A scan's camera ids (n,) -> the rig's cameras with no point in it ([]: none),
+        or None where the reading is off or cannot be read (no table, no ids)."""
+        if not self.missing_cameras or self.camera_ids is None:
+            return None
+        mask = missing_mask(self.camera_ids, camera)
+        return None if mask is None else [int(i) for i in np.asarray(self.camera_ids)[mask]]
 
     def to_meta(self) -> dict:
         return asdict(self)
@@ -322,17 +360,29 @@ def configuration_energy(heat_at: np.ndarray, d2: float, s: DecoderSettings) -> 
 
 
 def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
-                settings: DecoderSettings) -> Decoded:
+                settings: DecoderSettings, camera=None) -> Decoded:
     """heat (n, m), points (n, 3) of one scan -> Decoded: the searched configuration,
     each keypoint the search chose a heat mode for fitted to its heat (`heat_fit`), then
-    all moved together by the joint refinement (`shape_refine`)."""
+    all moved together by the joint refinement (`shape_refine`). camera (n,): the camera
+    id of each point, for the missing-camera reading (None: no reading)."""
     cands = find_candidates(heat, points, settings)
-    if not settings.heat_fit > 0:
+    loss = settings.camera_loss(camera)
+    if not settings.heat_fit > 0 and loss is None:
         return search(cands, model, settings)
     d = search(cands, model, replace(settings, shape_refine=0.0))
-    X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak,
-                     settings.support_ref, settings.hole_support, settings.heat_fit_share)
-    return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine)))
+    X = d.keypoints
+    if settings.heat_fit > 0:
+        X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak,
+                         settings.support_ref, settings.hole_support, settings.heat_fit_share)
+    weights = None
+    if loss is not None:
+        free = (loss >= float(settings.missing_free)) & ~np.asarray(d.placed, bool)
+        if settings.heat_fit > 0 and free.any():
+            # in a hole the local fit is pulled to the rim; the free peak is not (docs/shape.md)
+            Xf = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, "free")
+            X = np.where(free[:, None], Xf, X)
+        weights = np.where(loss >= float(settings.missing_alone), float(settings.missing_weight), 1.0)
+    return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine), weights=weights))
 
 
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
@@ -347,6 +397,17 @@ def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray
     return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
 
 
+def _camera_rows(camera, batch: int) -> list:
+    """camera (B, n) ids (tensor, array or None) -> B arrays (n,) or Nones."""
+    if camera is None:
+        return [None] * batch
+    c = camera.detach().cpu().numpy() if isinstance(camera, torch.Tensor) else np.asarray(camera)
+    c = c.reshape(batch, -1) if c.ndim != 2 else c
+    if c.shape[0] != batch:
+        raise SemkpError(f"shape decoder: camera ids for {c.shape[0]} scans, the heat has {batch}")
+    return list(c)
+
+
 @dataclass
 class ShapeDecoder:
     """A shape model with its decoder settings: what `method=shape` needs."""
@@ -355,18 +416,21 @@ class ShapeDecoder:
     settings: DecoderSettings
 
     def decode(self, heat: torch.Tensor, points: torch.Tensor,
-               radius: float | None = None) -> list[Decoded]:
+               radius: float | None = None, camera=None) -> list[Decoded]:
         """heat (B, n, m), points (B, n, 3) -> one Decoded per scan. `radius` (metres)
-        overrides the stored refinement radius (a command's radius=)."""
+        overrides the stored refinement radius (a command's radius=). camera (B, n): each
+        point's camera id (tensor or array; None: no missing-camera reading)."""
         s = self.settings if radius is None else replace(self.settings, radius=float(radius))
+        cams = _camera_rows(camera, heat.shape[0])
         with torch.no_grad():
             h, p = heat.detach().float().cpu(), points.detach().float().cpu()
-            return [decode_scan(h[b], p[b], self.model, s) for b in range(h.shape[0])]
+            return [decode_scan(h[b], p[b], self.model, s, cams[b]) for b in range(h.shape[0])]
 
     def keypoints(self, heat: torch.Tensor, points: torch.Tensor,
-                  radius: float | None = None) -> torch.Tensor:
-        """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) on points' device."""
-        out = np.stack([d.keypoints for d in self.decode(heat, points, radius)])
+                  radius: float | None = None, camera=None) -> torch.Tensor:
+        """heat (B, n, m), points (B, n, 3) -> keypoints (B, m, 3) on points' device
+        (camera (B, n) as decode)."""
+        out = np.stack([d.keypoints for d in self.decode(heat, points, radius, camera)])
         return torch.from_numpy(out).to(device=points.device, dtype=points.dtype)
 
     def score(self, keypoints: np.ndarray, heat_at: np.ndarray) -> tuple[float, float]:

@@ -11,7 +11,9 @@
   switched off).
   Never a test set.
 - `fit_decoder(...)`: both, for a network, annotations and a validation loader
-  (training's last step, and `python -m semkp.shape` for an existing checkpoint).
+  (training's last step, and `python -m semkp.shape` for an existing checkpoint), and
+  the rig's camera table for the missing-camera reading (semkp.shape.cameras) from the
+  same validation scans.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from lightning.fabric.utilities.apply_func import move_data_to_device
 
 from semkp import io
 from semkp.errors import SemkpError
+from semkp.shape.cameras import fit_shares
 from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, fit_searched, search
 from semkp.shape.heat_fit import support_counts
 from semkp.shape.model import ShapeModel
@@ -127,8 +130,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
-    scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres) of the
-    validation split. `floor` None: the network's own error, the RMS per coordinate of
+    scans: (heat (n, m) tensor, points (n, 3) tensor, keypoints (m, 3) metres[, more])
+    of the validation split (heats_of's camera ids may follow; they are not used here). `floor` None: the network's own error, the RMS per coordinate of
     the refined keypoints on these scans over the herd's size (a keypoint off by the
     network's usual error costs no more than the herd's spread says), clipped to
     FLOOR_RANGE. Then every (weight, missing_heat) is scored; the chosen one is the
@@ -142,7 +145,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
     cands, truth, clouds = [], [], []
-    for heat, points, keypoints in scans:
+    for heat, points, keypoints, *_ in scans:
         cands.append(find_candidates(heat, points, base))
         truth.append(np.asarray(keypoints, np.float64))
         clouds.append((heat, points))
@@ -233,7 +236,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
 def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
              flip_permutation=None, mirror: bool = False) -> list[tuple]:
     """Run `net` (eval mode) over a loader of semkp.data batches -> per scan (heat (n, m),
-    points (n, 3), keypoints (m, 3) numpy), on the CPU. With `mirror` (and the schema's
+    points (n, 3), keypoints (m, 3) numpy, camera (n,) numpy ids), on the CPU. With `mirror` (and the schema's
     flip permutation) each heat is averaged with the mirrored scan's, as inference
     decodes it (semkp.models.mirror): the decoder is fitted on the heats it will see."""
     from semkp.models.mirror import network_heat
@@ -248,7 +251,8 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
                 nbrs = move_data_to_device(nbrs, device)
             h = network_heat(net, pts, nbrs, flip_permutation, mirror).float().cpu()
             for b in range(h.shape[0]):
-                out.append((h[b], batch["points"][b].float().cpu(), batch["keypoints"][b].double().numpy()))
+                out.append((h[b], batch["points"][b].float().cpu(), batch["keypoints"][b].double().numpy(),
+                            batch["camera"][b].cpu().numpy()))
     finally:
         net.train(was_training)
     return out
@@ -257,14 +261,16 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
                 mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA,
-                heat_fit: bool = True, weights: Sequence[float] = WEIGHTS):
+                heat_fit: bool = True, weights: Sequence[float] = WEIGHTS, cameras: bool = True):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
     unless `mirror` is off; the joint refinement's variance too with `refine`, and the
     heat fit's radius with `heat_fit`; the
     covariance widened by a per-axis scale of sd `build_sigma`; the shape weights tried:
-    `weights`, WEIGHTS by default)
+    `weights`, WEIGHTS by default); with `cameras`, the rig's camera table of the
+    missing-camera reading from the same (clean) validation scans (semkp.shape.cameras;
+    none when their points carry no camera ids)
     -> (ShapeDecoder, report dict; report["mirror"] says which)."""
     heats = heats_of(net, val_loader, device, flip_permutation, mirror)
     model, settings, report = choose_settings(configurations, flip_permutation, heats, base, floor,
@@ -273,4 +279,8 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
                                               build_sigma=build_sigma,
                                               heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,))
     report["mirror"] = bool(mirror)
+    table = fit_shares((p.numpy(), c, k) for _, p, k, c in heats) if cameras else None
+    if table is not None:
+        settings = replace(settings, camera_ids=table[0], camera_share=table[1]).check()
+    report["camera_ids"] = None if table is None else table[0]
     return ShapeDecoder(model, settings), report

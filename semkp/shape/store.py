@@ -52,7 +52,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
                                   build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)),
-                                  weights=weights)
+                                  weights=weights, cameras=bool(cfg.get("cameras", True)))
     report["fitted_on"] = source
     model, settings = decoder.model, decoder.settings
     updates = {"shape_decoder": decoder.to_meta(), "shape_decoder_fit": report}
@@ -65,7 +65,15 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
             f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak{_share(settings)}), build_sigma {model.build_sigma:g}; "
             f"validation RMSE {report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}, "
             f"by heat_fit {report['val_rmse_cm_by_heat_fit']}; floor {model.floor:.4f}; "
+            f"{_cameras(settings)}; "
             f"written to {predictor.path}")
+
+
+def _cameras(settings) -> str:
+    """The missing-camera reading's table in a few words."""
+    if settings.camera_ids is None:
+        return "no camera table (the validation scans carry no camera ids, or cameras=false)"
+    return f"camera table of {len(settings.camera_ids)} cameras"
 
 
 def _share(settings) -> str:

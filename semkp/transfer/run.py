@@ -4,6 +4,7 @@ training data), score every checkpoint on it with every keypoint extraction it h
     python -m semkp.transfer ckpt=A [ckpt=B ...] [label=a label=b] [scans=24]
         [factors=all|hip_height_up,far_side,...] [preset=default] [out=experiments/transfer]
         [n_jobs=2] [cache_dir=...] [randomized=randomized] [mirror=true] [shape_refine=0.001] [heat_fit=0]
+        [missing_cameras=false]
     python -m semkp.transfer report=DIR      # re-render DIR's report from its raw/ alone
 
 Writes OUT/transfer.json (every number), OUT/transfer.md (the tables), OUT/transfer.png
@@ -12,7 +13,8 @@ keypoint errors, confidences and plausibilities, to re-analyse without rerunning
 checkpoint's scores are kept in OUT/raw, so a rerun with one more checkpoint scores
 only that one. `shape_refine=` (m^2) decodes every checkpoint with the shape decoder's
 joint refinement at that variance over its stored one, `heat_fit=` (m) with its heat fit
-at that radius (0: off; docs/shape.md).
+at that radius (0: off), `missing_cameras=false` without its missing-camera reading
+(docs/shape.md).
 """
 from __future__ import annotations
 
@@ -122,6 +124,8 @@ def raw_key(predictor, folders: dict[str, Path]) -> str:
     fit = getattr(predictor, "heat_fit", None)
     if fit:  # absent when off, likewise
         key["heat_fit"] = float(fit)
+    if getattr(predictor, "missing_cameras", None):  # absent without the reading, likewise
+        key["missing_cameras"] = True
     return json.dumps(key, sort_keys=True)
 
 
@@ -169,12 +173,14 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
         n: int = 24, preset: str = "default", out: str | Path = "experiments/transfer",
         cache_dir=None, n_jobs: int = 1, seed: int = 0, device: str = "cpu",
         log: Callable = print, randomized: str = "randomized", mirror: bool = True,
-        shape_refine: float | None = None, heat_fit: float | None = None) -> dict:
+        shape_refine: float | None = None, heat_fit: float | None = None,
+        missing_cameras: bool | None = None) -> dict:
     """Score every checkpoint on every factor's collection; write the outputs of the
     module docstring and return transfer.json's dict. `mirror`: heats averaged with the
     mirrored scan's (semkp.models.mirror; False: the single pass). `shape_refine`: the
     shape decoder's joint refinement (m^2) over each checkpoint's stored value; None
-    keeps it (Predictor.set_shape_refine); `heat_fit` (m) likewise, for its heat fit."""
+    keeps it (Predictor.set_shape_refine); `heat_fit` (m) likewise, for its heat fit;
+    `missing_cameras` (bool) likewise, for its missing-camera reading."""
     from semkp.inference import load_model
     from semkp.transfer.report import write_report
     if not ckpts:
@@ -198,8 +204,7 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
     raw_all = {}
     for ckpt, label in zip(ckpts, labels):
         predictor = load_model(ckpt, device, mirror=mirror)
-        predictor.set_shape_refine(shape_refine)
-        predictor.set_heat_fit(heat_fit)
+        predictor.set_decoder_overrides(shape_refine, heat_fit, missing_cameras)
         raw_path = out / "raw" / f"{label}.npz"
         key = raw_key(predictor, {f.name: folders[f.name] for f in chosen})
         raw = _load_raw(raw_path, chosen, key)
@@ -216,7 +221,8 @@ def run(ckpts: Sequence[str], labels: Sequence[str] | None = None, factors="all"
                                        "shape_refine_m2": predictor.shape_refine,
                                        "heat_fit_m": predictor.heat_fit,
                                        "heat_fit_peak": predictor.heat_fit_peak,
-                                       "heat_fit_share": predictor.heat_fit_share})
+                                       "heat_fit_share": predictor.heat_fit_share,
+                                       "missing_cameras": predictor.missing_cameras})
         results["scores"][label] = collection_scores(raw, chosen, list(predictor.schema.names))
         raw_all[label] = raw
     add_pooled(results, raw_all, chosen)
@@ -327,7 +333,8 @@ def union_flags(raw_all: dict, factors: Sequence[Factor], limit_cm: float | None
 def parse_args(argv: Sequence[str]) -> dict:
     """key=value arguments; ckpt= and label= may repeat."""
     known = {"ckpt", "label", "scans", "factors", "preset", "out", "n_jobs", "cache_dir", "seed", "device",
-             "randomized", "mirror", "report", "shape_refine", "heat_fit"}
+             "randomized", "mirror", "report", "shape_refine", "heat_fit",
+             "missing_cameras"}
     opts: dict = {"ckpt": [], "label": []}
     for a in argv:
         if "=" not in a:
@@ -365,7 +372,7 @@ def main(argv: Sequence[str]) -> int:
                   o.get("cache_dir"), int(o.get("n_jobs", 1)), int(o.get("seed", 0)),
                   o.get("device", "cpu"), log=err, randomized=o.get("randomized", "randomized"),
                   mirror=_bool(o.get("mirror", "true"), "mirror"), shape_refine=o.get("shape_refine"),
-                  heat_fit=o.get("heat_fit"))
+                  heat_fit=o.get("heat_fit"), missing_cameras=o.get("missing_cameras"))
     except SemkpError as e:
         err(f"error: {e}")
         return 1

@@ -1,0 +1,118 @@
+"""Which keypoints a scan's missing cameras saw: the shape decoder's camera reading.
+
+A frame that a camera did not deliver (network traffic, auto-exposure latency) leaves
+the merged scan without that camera's points, and a keypoint those points covered sits
+in a hole: its heat has lost its support on that side. Every point of a scan carries
+the id of the camera that saw it, so the decoder can tell where this happened instead
+of guessing it from the heat or the point density (which also thin out on an animal
+unlike the training herd, where nothing is missing).
+
+    fit:    clean scans (points (n, 3) m, camera (n,) ids, keypoints (m, 3) m)
+              -> the rig's camera ids (C,) and each keypoint's share of its points
+                 within SHARE_RADIUS per camera, (m, C), the mean over the scans
+    decode: a scan's camera ids (n,) -> each keypoint's expected loss (m,) in [0, 1]:
+              the summed shares of the rig's cameras with no point in the scan
+
+The shape decoder (semkp.shape.decode) then reads a keypoint whose loss is at least
+`missing_free` with the free-peak heat fit (the local one is pulled to the hole's rim)
+and leaves one whose loss is at least `missing_alone` mostly to the shape model in the
+joint refinement (its observation weighted `missing_weight`). A scan that holds every
+camera of the rig decodes exactly as without the reading.
+"""
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+
+from semkp.errors import SemkpError
+
+#: Metres: a keypoint's points per camera are counted within this of it (robustness's
+#: AFFECTED_RADIUS: the same neighbourhood its camera faults call "affected").
+SHARE_RADIUS = 0.10
+#: A keypoint whose missing cameras held at least this share of its points is read with
+#: the free-peak heat fit (robustness's AFFECTED_SHARE, a quarter).
+MISSING_FREE = 0.25
+#: ... and one whose missing cameras held at least this share is left to the shape model
+#: (a lost lower row takes 0.9 of a leg top's points, a keypoint's two main cameras 0.6:
+#: experiments/missing_cameras/share_table.py on the validation scans).
+MISSING_ALONE = 0.8
+#: Its observation's weight in the joint refinement (its error variance tau / weight).
+#: 0.1 gave the lost rows' leg tops the lowest validation error of 0.02, 0.1 and 0.3 for
+#: both recipes (experiments/missing_cameras/val_gate_*.txt).
+MISSING_WEIGHT = 0.1
+
+
+def keypoint_camera_counts(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
+                           ids: np.ndarray, radius: float = SHARE_RADIUS) -> np.ndarray:
+    """points (n, 3) m, camera (n,) ids, keypoints (m, 3) m, ids (C,) sorted
+    -> (m, C) float: the points within `radius` of each keypoint, per camera of `ids`
+    (a point of a camera not in `ids` is not counted)."""
+    p = np.asarray(points, np.float64)
+    cam = np.asarray(camera, np.int64).reshape(-1)
+    kp = np.asarray(keypoints, np.float64)
+    near = ((p[None] - kp[:, None]) ** 2).sum(-1) <= radius * radius        # (m, n)
+    col = np.searchsorted(ids, cam)
+    known = (col < len(ids)) & (ids[np.minimum(col, len(ids) - 1)] == cam)
+    onehot = np.zeros((cam.size, len(ids)))
+    onehot[np.flatnonzero(known), col[known]] = 1.0
+    return near.astype(np.float64) @ onehot
+
+
+def fit_shares(scans: Iterable[tuple], radius: float = SHARE_RADIUS) -> tuple[list, list] | None:
+    """Clean scans, each (points (n, 3) m, camera (n,) ids, keypoints (m, 3) m) ->
+    (ids: the cameras seen in any of them, sorted; share (m, C) as nested lists: each
+    keypoint's mean share of its points within `radius` per camera), or None when the
+    scans hold fewer than two camera ids (no camera information: ids unknown are 0)."""
+    scans = [(np.asarray(p), np.asarray(c, np.int64).reshape(-1), np.asarray(k)) for p, c, k in scans]
+    if not scans:
+        return None
+    ids = np.unique(np.concatenate([c for _, c, _ in scans]))
+    if ids.size < 2:
+        return None
+    shares = []
+    for p, c, k in scans:
+        counts = keypoint_camera_counts(p, c, k, ids, radius)
+        shares.append(counts / np.maximum(counts.sum(1, keepdims=True), 1.0))
+    share = np.mean(shares, 0)
+    return [int(i) for i in ids], [[float(v) for v in row] for row in share]
+
+
+def check_shares(ids, share, m: int | None = None, who: str = "shape decoder") -> None:
+    """SemkpError unless ids (C,) are distinct whole numbers, ascending, and share (m, C)
+    lies in [0, 1] with rows summing to at most 1 (m: the keypoint count, when known)."""
+    if ids is None and share is None:
+        return
+    if ids is None or share is None:
+        raise SemkpError(f"{who}: camera_ids and camera_share go together (one of them is missing)")
+    a, s = np.asarray(ids), np.asarray(share, np.float64)
+    if a.ndim != 1 or a.size < 2 or not np.all(np.diff(a) > 0) or not np.all(a == np.round(a)):
+        raise SemkpError(f"{who}: camera_ids = {list(ids)}, expected two or more distinct ids, ascending")
+    if s.ndim != 2 or s.shape[1] != a.size or (m is not None and s.shape[0] != m):
+        raise SemkpError(f"{who}: camera_share has shape {s.shape}, expected (keypoints, {a.size} cameras)")
+    if not (np.all(s >= 0) and np.all(s.sum(1) <= 1 + 1e-6)):
+        raise SemkpError(f"{who}: camera_share must hold shares in [0, 1], each keypoint's summing to at most 1")
+
+
+def missing_mask(ids, camera) -> np.ndarray | None:
+    """The rig's ids (C,), a scan's camera ids (n,) -> (C,) bool: the rig's cameras with no
+    point in the scan. None where that cannot be read: no ids, a scan with fewer than two
+    camera ids (unknown ids are all 0), or one holding an id the rig does not have
+    (another rig)."""
+    if ids is None or camera is None:
+        return None
+    present = np.unique(np.asarray(camera, np.int64).reshape(-1))
+    rig = np.asarray(ids, np.int64)
+    if present.size < 2 or not np.isin(present, rig).all():
+        return None
+    return ~np.isin(rig, present)
+
+
+def expected_loss(ids, share, camera) -> np.ndarray | None:
+    """The rig's ids (C,), share (m, C), a scan's camera ids (n,) -> (m,): each keypoint's
+    summed share of the rig's cameras that hold no point of the scan. None where the
+    reading does not apply (missing_mask's None) or no camera is missing."""
+    missing = missing_mask(ids, camera)
+    if missing is None or not missing.any():
+        return None
+    return np.asarray(share, np.float64)[:, missing].sum(1)
