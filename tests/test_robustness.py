@@ -193,7 +193,7 @@ class _KnowsLeftFromRight:
         self.anchors_rel = np.asarray(anchors_rel, np.float64)   # (m, 3) relative to mean x
         self.schema = CATTLE
 
-    def predict(self, points, method="refined", radius=0.03):
+    def predict(self, points, method="refined", radius=0.03, camera=None):
         p = np.asarray(points, np.float64)
         a = self.anchors_rel + [p[:, 0].mean(), 0, 0]
         d = np.linalg.norm(p[:, None] - a[None], axis=-1)          # (n, m)
@@ -202,7 +202,7 @@ class _KnowsLeftFromRight:
         return {"heat": heat, "keypoints": p[peak].astype(np.float32),
                 "confidence": heat.max(0), "peak": peak}
 
-    def keypoints_of(self, heat, points, method="refined", radius=0.03):
+    def keypoints_of(self, heat, points, method="refined", radius=0.03, camera=None):
         """The averaged views' keypoints (semkp.inference.Predictor.keypoints_of): argmax."""
         peak = heat[0].argmax(0)
         return {"keypoints": points[0][peak].numpy(), "method": "argmax",

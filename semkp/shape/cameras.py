@@ -14,8 +14,8 @@ unlike the training herd, where nothing is missing).
               the summed shares of the rig's cameras with no point in the scan
 
 The shape decoder (semkp.shape.decode) then reads a keypoint whose loss is at least
-`missing_free` with the free-peak heat fit (the local one is pulled to the hole's rim)
-and leaves one whose loss is at least `missing_alone` mostly to the shape model in the
+`missing_free` with the free-peak heat fit (the local one is pulled to the hole's rim;
+a checkpoint whose fit blends the two keeps its blend) and leaves one whose loss is at least `missing_alone` mostly to the shape model in the
 joint refinement (its observation weighted `missing_weight`). A scan that holds every
 camera of the rig decodes exactly as without the reading.
 """

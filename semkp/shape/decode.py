@@ -37,9 +37,10 @@
    `camera_share`, fitted on the clean validation scans): where the scan's camera ids
    show cameras of the rig with no point, each keypoint's expected loss is their summed
    share of its points. A keypoint losing at least `missing_free` is fitted with the
-   free peak; one losing at least `missing_alone` is weighted `missing_weight` in the
-   joint refinement (left to the shape model). A scan with every camera, or without
-   camera ids, decodes as without the reading.
+   free peak (unless the fit blends: the blend stays); one losing at least
+   `missing_alone` is weighted `missing_weight` in the joint refinement (left to the
+   shape model). A scan with every camera, or without camera ids, decodes as without
+   the reading. Off unless `missing_cameras` is set (an option until adopted).
 """
 from __future__ import annotations
 
@@ -103,8 +104,9 @@ class DecoderSettings:
                                      # scans; None: no camera reading, semkp.shape.cameras)
     camera_share: list | None = None # (m, C): each keypoint's mean share of its points
                                      # within 10 cm per camera of camera_ids
-    missing_cameras: bool = True     # read the missing cameras where the table is stored
-                                     # (a command's missing_cameras=false turns it off)
+    missing_cameras: bool = False    # read the missing cameras where the table is stored
+                                     # (an option until a test adopts it: a command's
+                                     # missing_cameras=true turns it on)
     missing_free: float = MISSING_FREE    # a keypoint losing this share: free-peak heat fit
     missing_alone: float = MISSING_ALONE  # ... this share: left to the shape model, its
     missing_weight: float = MISSING_WEIGHT  # observation weighted so in the refinement
@@ -377,8 +379,10 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
     weights = None
     if loss is not None:
         free = (loss >= float(settings.missing_free)) & ~np.asarray(d.placed, bool)
-        if settings.heat_fit > 0 and free.any():
-            # in a hole the local fit is pulled to the rim; the free peak is not (docs/shape.md)
+        if settings.heat_fit > 0 and settings.heat_fit_peak != "blend" and free.any():
+            # in a hole the local fit is pulled to the rim; the free peak is not. A blend
+            # already holds its share of the free fit, and replacing it cost KPConv's
+            # occluded keypoint +0.06 cm (the thirty-second test, docs/shape.md)
             Xf = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, "free")
             X = np.where(free[:, None], Xf, X)
         weights = np.where(loss >= float(settings.missing_alone), float(settings.missing_weight), 1.0)
