@@ -13,6 +13,10 @@ of configurations the search scored; the last column times the joint refinement
 checkpoint's shape_refine is on, and the heat fit of the searched keypoints
 (semkp.shape.heat_fit, at the checkpoint's heat_fit radius, 0.2 m where it is off),
 which it adds when heat_fit is on; "decode" includes both as the checkpoint stores them.
+A third case, where the checkpoint carries a camera table (semkp.shape.cameras), times the
+missing-camera reading on: each scan without the right front leg top's two main cameras
+(robustness's drop_keypoint), decoded with its camera ids, which adds a free-peak heat
+fit and the weighted refinement.
 
     python benchmarks/bench_decode.py [--ckpt pretrained] [--scans 20] [--repeat 5]
 """
@@ -52,6 +56,8 @@ def main() -> int:
     from semkp.data import find_scans
     from semkp.inference import load_model
     from semkp.shape import decode_scan
+    from dataclasses import replace
+    from semkp.robustness.camera_faults import drop_cameras, keypoint_cameras
     from semkp.shape.decode import find_candidates, fit_searched, search
     from semkp.synthetic import ensure_synthetic
     from semkp.synthetic.config import load_preset
@@ -63,19 +69,28 @@ def main() -> int:
     root = ensure_synthetic(load_preset("default"), n_jobs=2)
     files = find_scans(root / "test" / io.PREPROCESSED)[: a.scans]
     rows = []
-    for case in ("model heat", "every keypoint with a hotter look-alike 30 cm away"):
+    cases = ["model heat", "every keypoint with a hotter look-alike 30 cm away"]
+    missing = "two cameras missing, the reading on"
+    if p.decoder.settings.camera_ids is not None:
+        cases.append(missing)
+    for case in cases:
         t_all, t_cand, t_search, t_refine, t_fit, n_eval, n_pts = [], [], [], [], [], [], []
         for f in files:
-            pts = torch.from_numpy(io.read_npz(f).points.astype(np.float32))
+            scan = io.read_npz(f)
+            cam = None
+            if case == missing:
+                scan = drop_cameras(scan, keypoint_cameras(scan, 1, 2))
+                cam = scan.camera
+            pts = torch.from_numpy(scan.points.astype(np.float32))
             with torch.inference_mode():
                 h = p.net(pts[None], None)[0].float()
-            if case != "model heat":
+            if case == cases[1]:
                 # a second mode per channel: the heat shifted 30 cm along y, 10 % hotter
                 shift = pts + torch.tensor([0.0, 0.3, 0.0])
                 nearest = torch.cdist(pts, shift).argmin(1)
                 h = torch.maximum(h, (h[nearest] * 1.1).clamp(max=1.0))
-            s = p.decoder.settings
-            t_all.append(min_wall(lambda: decode_scan(h, pts, p.decoder.model, s), a.repeat))
+            s = replace(p.decoder.settings, missing_cameras=case == missing)
+            t_all.append(min_wall(lambda: decode_scan(h, pts, p.decoder.model, s, cam), a.repeat))
             c = find_candidates(h, pts, s)
             t_cand.append(min_wall(lambda: find_candidates(h, pts, s), a.repeat))
             t_search.append(min_wall(lambda: search(c, p.decoder.model, s), a.repeat))

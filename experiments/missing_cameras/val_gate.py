@@ -36,8 +36,6 @@ def fits(dec, rows):
         for r in sorted({s.heat_fit, 0.25, 0.3}):
             for peak in ("local", "free"):
                 f[peak, r] = fit_keypoints(h[None], pts[None], start, r, peak=peak)[0].numpy()
-            if s.support_ref is not None or True:
-                f["hole", r] = None
         f["adopted"] = fit_keypoints(h[None], pts[None], start, s.heat_fit, peak=s.heat_fit_peak,
                                      support_ref=s.support_ref, hole_support=s.hole_support,
                                      share=s.heat_fit_share)[0].numpy()
