@@ -137,8 +137,8 @@ def test_missing_cameras_read_free_peaks_and_leave_an_unsupported_keypoint_to_th
     blend = fit_searched(heat, pts, d.keypoints, d.placed, 0.2, "blend", share=0.5)
     np.testing.assert_allclose(decode_scan(heat, pts, model, b, cams).keypoints,
                                model.map_refine(blend, 1e-3, weights=np.array([0.1, 1, 1, 1, 1, 1])), atol=1e-9)
-    # off unless asked for: a table alone does not change the decoder
-    assert DecoderSettings().missing_cameras is False
+    # on by default where the table is stored; switched off, the table changes nothing
+    assert DecoderSettings().missing_cameras is True
     quiet = settings_with_table(missing_cameras=False)
     np.testing.assert_array_equal(decode_scan(heat, pts, model, quiet, cams).keypoints,
                                   decode_scan(heat, pts, model, s, None).keypoints)

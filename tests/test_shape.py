@@ -477,15 +477,16 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     assert info["heat_fit_share"] is None   # only with the peak "blend"
     # the rig's camera table, from the same validation scans (every point has its camera's id)
     assert p.decoder.settings.camera_ids == fit["camera_ids"] and len(fit["camera_ids"]) >= 2
-    assert p.missing_cameras is False and info["missing_cameras"] is None   # stored, off until asked
-    p.set_missing_cameras(True)
+    assert p.missing_cameras is True and set(info["missing_cameras"]) <= set(fit["camera_ids"])
     from semkp import io
     raw = io.read_ply(next((tiny_ckpt["root"] / "test" / io.CLOUDS).glob("*.ply")))
     gone = int(np.bincount(raw["camera"]).argmax())          # the camera holding the most points
     keep = raw["camera"] != gone
     r = p.predict(raw["points"][keep], camera=raw["camera"][keep])
     assert gone in r["missing_cameras"] and r["method"] == "shape"
-    r_off = load_model(tiny_ckpt["ckpt"]).predict(raw["points"][keep], camera=raw["camera"][keep])
+    off = load_model(tiny_ckpt["ckpt"])
+    off.set_missing_cameras(False)
+    r_off = off.predict(raw["points"][keep], camera=raw["camera"][keep])
     assert r_off["missing_cameras"] is None
     loss = p.decoder.settings.camera_loss(raw["camera"][keep])       # what the reading acts on
     assert loss is not None and loss.max() > 0 and np.all(loss <= 1 + 1e-9)

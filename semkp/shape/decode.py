@@ -40,7 +40,7 @@
    free peak (unless the fit blends: the blend stays); one losing at least
    `missing_alone` is weighted `missing_weight` in the joint refinement (left to the
    shape model). A scan with every camera, or without camera ids, decodes as without
-   the reading. Off unless `missing_cameras` is set (an option until adopted).
+   the reading. `missing_cameras=False` switches it off.
 """
 from __future__ import annotations
 
@@ -104,9 +104,9 @@ class DecoderSettings:
                                      # scans; None: no camera reading, semkp.shape.cameras)
     camera_share: list | None = None # (m, C): each keypoint's mean share of its points
                                      # within 10 cm per camera of camera_ids
-    missing_cameras: bool = False    # read the missing cameras where the table is stored
-                                     # (an option until a test adopts it: a command's
-                                     # missing_cameras=true turns it on)
+    missing_cameras: bool = True     # read the missing cameras where the table is stored
+                                     # (the thirty-third pre-registered test adopted it;
+                                     # a command's missing_cameras=false turns it off)
     missing_free: float = MISSING_FREE    # a keypoint losing this share: free-peak heat fit
     missing_alone: float = MISSING_ALONE  # ... this share: left to the shape model, its
     missing_weight: float = MISSING_WEIGHT  # observation weighted so in the refinement
