@@ -108,6 +108,17 @@ def missing_mask(ids, camera) -> np.ndarray | None:
     return ~np.isin(rig, present)
 
 
+def camera_rows(camera, batch: int) -> list:
+    """A batch's camera ids (B, n) (tensor, array or None) -> B arrays (n,), or B Nones."""
+    if camera is None:
+        return [None] * batch
+    c = camera.detach().cpu().numpy() if hasattr(camera, "detach") else np.asarray(camera)
+    c = c.reshape(batch, -1) if c.ndim != 2 else c
+    if c.shape[0] != batch:
+        raise SemkpError(f"shape decoder: camera ids for {c.shape[0]} scans, the heat has {batch}")
+    return list(c)
+
+
 def expected_loss(ids, share, camera) -> np.ndarray | None:
     """The rig's ids (C,), share (m, C), a scan's camera ids (n,) -> (m,): each keypoint's
     summed share of the rig's cameras that hold no point of the scan. None where the

@@ -52,8 +52,8 @@ import numpy as np
 import torch
 
 from semkp.errors import SemkpError
-from semkp.shape.cameras import (MISSING_ALONE, MISSING_FREE, MISSING_WEIGHT, check_shares, expected_loss,
-                                 missing_mask)
+from semkp.shape.cameras import (MISSING_ALONE, MISSING_FREE, MISSING_WEIGHT, camera_rows, check_shares,
+                                 expected_loss, missing_mask)
 from semkp.shape.heat_fit import HOLE_SUPPORT, check_peak, check_share, check_support, fit_keypoints
 from semkp.shape.model import ShapeModel
 
@@ -401,17 +401,6 @@ def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray
     return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
 
 
-def _camera_rows(camera, batch: int) -> list:
-    """camera (B, n) ids (tensor, array or None) -> B arrays (n,) or Nones."""
-    if camera is None:
-        return [None] * batch
-    c = camera.detach().cpu().numpy() if isinstance(camera, torch.Tensor) else np.asarray(camera)
-    c = c.reshape(batch, -1) if c.ndim != 2 else c
-    if c.shape[0] != batch:
-        raise SemkpError(f"shape decoder: camera ids for {c.shape[0]} scans, the heat has {batch}")
-    return list(c)
-
-
 @dataclass
 class ShapeDecoder:
     """A shape model with its decoder settings: what `method=shape` needs."""
@@ -425,7 +414,7 @@ class ShapeDecoder:
         overrides the stored refinement radius (a command's radius=). camera (B, n): each
         point's camera id (tensor or array; None: no missing-camera reading)."""
         s = self.settings if radius is None else replace(self.settings, radius=float(radius))
-        cams = _camera_rows(camera, heat.shape[0])
+        cams = camera_rows(camera, heat.shape[0])
         with torch.no_grad():
             h, p = heat.detach().float().cpu(), points.detach().float().cpu()
             return [decode_scan(h[b], p[b], self.model, s, cams[b]) for b in range(h.shape[0])]
