@@ -369,6 +369,8 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
     id of each point, for the missing-camera reading (None: no reading)."""
     cands = find_candidates(heat, points, settings)
     loss = settings.camera_loss(camera)
+    if loss is not None and loss.shape[0] != heat.shape[1]:
+        raise SemkpError(f"shape decoder: camera_share has {loss.shape[0]} keypoints, the heat {heat.shape[1]}")
     if not settings.heat_fit > 0 and loss is None:
         return search(cands, model, settings)
     d = search(cands, model, replace(settings, shape_refine=0.0))
