@@ -164,3 +164,38 @@ def test_the_switch_is_refused_unless_true_or_false(model):
         p.set_missing_cameras("maybe")
     p.decoder = ShapeDecoder(model, replace(settings_with_table(), camera_ids=None, camera_share=None))
     assert p.missing_cameras is None                  # no table: nothing to read
+
+
+def test_tta_reads_the_cameras_on_its_unmirrored_views_only():
+    """A mirrored view's right side is the animal's left, so the camera table's keypoints
+    would be the wrong ones: predict_views gives the camera ids to the views as they are
+    and to the averaged heat, never to a mirrored view."""
+    from semkp.inference.tta import predict_views
+    from semkp.scan import CATTLE
+
+    class Recorder:
+        schema = CATTLE
+
+        def __init__(self):
+            self.calls = []
+
+        def predict(self, points, method="auto", radius=0.03, camera=None):
+            self.calls.append(None if camera is None else np.asarray(camera).copy())
+            n = len(points)
+            return {"heat": np.full((n, 6), 0.5, np.float32), "keypoints": np.zeros((6, 3), np.float32),
+                    "confidence": np.full(6, 0.5), "peak": np.zeros(6, np.int64)}
+
+        def keypoints_of(self, heat, points, method="auto", radius=0.03, camera=None):
+            self.calls.append(None if camera is None else np.asarray(camera).copy())
+            return {"keypoints": np.zeros((6, 3), np.float32), "method": "refined", "plausibility": None,
+                    "shape_d2": None, "placed": np.zeros(6, bool), "missing_cameras": None}
+
+    pts = np.random.default_rng(0).uniform(-1, 1, (200, 3)).astype(np.float32)
+    cams = np.arange(200) % 17
+    rec = Recorder()
+    predict_views(rec, pts, k=4, mirror=True, seed=1, name="x", camera=cams)
+    first, v1, v2, v3, final = rec.calls
+    np.testing.assert_array_equal(first, cams)
+    np.testing.assert_array_equal(final, cams)
+    assert v1 is None and v3 is None                                   # the mirrored views
+    assert v2 is not None and len(v2) == 180 and set(v2) <= set(cams)  # a 90 % subset, as it is

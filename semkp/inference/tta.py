@@ -44,7 +44,8 @@ def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = D
     confidence (m,), peak (m,)) plus views (K, m, 3) each view's keypoints, spread (m,)
     metres, k, and single: view 0's own `Predictor.predict` dict (the single pass).
     Views are seeded by (seed, name, view). camera (n,): each point's camera id, for the
-    shape decoder's missing-camera reading (None: none)."""
+    shape decoder's missing-camera reading (None: none; the mirrored views go without it,
+    their left and right being swapped against the camera table)."""
     import torch
 
     k = int(k)
@@ -70,8 +71,10 @@ def predict_views(predictor, points: np.ndarray, k: int = 1, fraction: float = D
         rows = np.sort(rng.choice(n, keep, replace=False))
         flip = mirror and v % 2 == 1
         pts = points[rows]
-        r = predictor.predict(mirror_x(pts, cx) if flip else pts, method, radius,
-                              None if camera is None else np.asarray(camera)[rows])
+        # a mirrored view's right side is the animal's left: the camera table's keypoints
+        # would be the wrong ones, so that view is decoded without the missing-camera reading
+        cam = None if camera is None or flip else np.asarray(camera)[rows]
+        r = predictor.predict(mirror_x(pts, cx) if flip else pts, method, radius, cam)
         heat, kp = r["heat"], r["keypoints"]
         if flip:  # channel j of the mirrored animal is keypoint perm[j] of this one
             heat, kp = heat[:, perm], mirror_x(kp[perm], cx)
