@@ -25,6 +25,7 @@ from typing import Iterable
 
 import numpy as np
 
+from semkp.augment.occlusion import camera_counts
 from semkp.errors import SemkpError
 
 #: Metres: a keypoint's points per camera are counted within this of it (robustness's
@@ -47,16 +48,14 @@ def keypoint_camera_counts(points: np.ndarray, camera: np.ndarray, keypoints: np
                            ids: np.ndarray, radius: float = SHARE_RADIUS) -> np.ndarray:
     """points (n, 3) m, camera (n,) ids, keypoints (m, 3) m, ids (C,) sorted
     -> (m, C) float: the points within `radius` of each keypoint, per camera of `ids`
-    (a point of a camera not in `ids` is not counted)."""
+    (a point of a camera not in `ids` is not counted). The count of the occlusion
+    augmentation and of robustness's affected rule (semkp.augment.occlusion.camera_counts),
+    one keypoint at a time."""
     p = np.asarray(points, np.float64)
     cam = np.asarray(camera, np.int64).reshape(-1)
-    kp = np.asarray(keypoints, np.float64)
-    near = ((p[None] - kp[:, None]) ** 2).sum(-1) <= radius * radius        # (m, n)
-    col = np.searchsorted(ids, cam)
-    known = (col < len(ids)) & (ids[np.minimum(col, len(ids) - 1)] == cam)
-    onehot = np.zeros((cam.size, len(ids)))
-    onehot[np.flatnonzero(known), col[known]] = 1.0
-    return near.astype(np.float64) @ onehot
+    ids = np.asarray(ids, np.int64)
+    return np.stack([camera_counts(p, cam, c, radius, ids)[1] for c in np.asarray(keypoints, np.float64)]
+                    ).astype(np.float64)   # loop over the m keypoints
 
 
 def fit_shares(scans: Iterable[tuple], radius: float = SHARE_RADIUS) -> tuple[list, list] | None:
