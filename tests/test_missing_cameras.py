@@ -128,8 +128,9 @@ def test_missing_cameras_read_free_peaks_and_leave_an_unsupported_keypoint_to_th
     dec = ShapeDecoder(model, s)
     kp = dec.keypoints(heat[None], pts[None], camera=torch.from_numpy(cams)[None])
     np.testing.assert_allclose(kp[0].numpy(), want, atol=1e-6)
-    assert s.missing_ids(cams) == [3] and s.missing_ids(np.arange(len(pts)) % 4) == []
-    assert replace(s, missing_cameras=False).missing_ids(cams) is None
+    assert s.read_cameras(cams)[0] == [3] and s.read_cameras(np.arange(len(pts)) % 4)[0] == []
+    assert replace(s, missing_cameras=False).read_cameras(cams)[0] is None
+    assert got.missing_cameras == [3] and off.missing_cameras is None   # the Decoded says so too
     with pytest.raises(SemkpError, match="camera_share has 6 keypoints, the heat 5"):
         decode_scan(heat[:, :5], pts, ShapeModel.fit(herd()[:, :5], [4, 3, 2, 1, 0]), s, cams)
     with pytest.raises(SemkpError, match="camera ids for 2 scans, the heat has 1"):

@@ -488,7 +488,7 @@ def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     off.set_missing_cameras(False)
     r_off = off.predict(raw["points"][keep], camera=raw["camera"][keep])
     assert r_off["missing_cameras"] is None
-    loss = p.decoder.settings.camera_loss(raw["camera"][keep])       # what the reading acts on
+    loss = p.decoder.settings.read_cameras(raw["camera"][keep])[1]   # what the reading acts on
     assert loss is not None and loss.max() > 0 and np.all(loss <= 1 + 1e-9)
     assert p.predict(raw["points"][keep])["missing_cameras"] is None  # no ids given: nothing read
     q = load_model(tiny_ckpt["ckpt"])

@@ -256,7 +256,7 @@ class Predictor:
             return {"keypoints": d.keypoints.astype(np.float32), "method": method,
                     "plausibility": float(d.energy), "shape_d2": float(d.d2),
                     "placed": d.placed.copy(),
-                    "missing_cameras": self.decoder.settings.missing_ids(camera)}
+                    "missing_cameras": d.missing_cameras}
         kp = extract_keypoints(heat, points, method, radius)[0].float().cpu().numpy()
         energy = d2 = None
         if self.decoder is not None:

@@ -77,9 +77,10 @@ def fit_shares(scans: Iterable[tuple], radius: float = SHARE_RADIUS) -> tuple[li
     return [int(i) for i in ids], [[float(v) for v in row] for row in share]
 
 
-def check_shares(ids, share, m: int | None = None, who: str = "shape decoder") -> None:
+def check_shares(ids, share, who: str = "shape decoder") -> None:
     """SemkpError unless ids (C,) are distinct whole numbers, ascending, and share (m, C)
-    lies in [0, 1] with rows summing to at most 1 (m: the keypoint count, when known)."""
+    lies in [0, 1] with rows summing to at most 1 (the keypoint count is checked against
+    the heat where a scan is decoded)."""
     if ids is None and share is None:
         return
     if ids is None or share is None:
@@ -87,7 +88,7 @@ def check_shares(ids, share, m: int | None = None, who: str = "shape decoder") -
     a, s = np.asarray(ids), np.asarray(share, np.float64)
     if a.ndim != 1 or a.size < 2 or not np.all(np.diff(a) > 0) or not np.all(a == np.round(a)):
         raise SemkpError(f"{who}: camera_ids = {list(ids)}, expected two or more distinct ids, ascending")
-    if s.ndim != 2 or s.shape[1] != a.size or (m is not None and s.shape[0] != m):
+    if s.ndim != 2 or s.shape[1] != a.size:
         raise SemkpError(f"{who}: camera_share has shape {s.shape}, expected (keypoints, {a.size} cameras)")
     if not (np.all(s >= 0) and np.all(s.sum(1) <= 1 + 1e-6)):
         raise SemkpError(f"{who}: camera_share must hold shares in [0, 1], each keypoint's summing to at most 1")
@@ -118,11 +119,18 @@ def camera_rows(camera, batch: int) -> list:
     return list(c)
 
 
+def read_missing(ids, share, camera) -> tuple[list | None, np.ndarray | None]:
+    """The rig's ids (C,), share (m, C), a scan's camera ids (n,) -> (missing, loss): the
+    rig's cameras with no point in the scan ([]: none), and each keypoint's summed share
+    of them (m,), None when none is missing. (None, None) where the cameras cannot be
+    read (missing_mask's None)."""
+    mask = missing_mask(ids, camera)
+    if mask is None:
+        return None, None
+    loss = np.asarray(share, np.float64)[:, mask].sum(1) if mask.any() else None
+    return [int(i) for i in np.asarray(ids)[mask]], loss
+
+
 def expected_loss(ids, share, camera) -> np.ndarray | None:
-    """The rig's ids (C,), share (m, C), a scan's camera ids (n,) -> (m,): each keypoint's
-    summed share of the rig's cameras that hold no point of the scan. None where the
-    reading does not apply (missing_mask's None) or no camera is missing."""
-    missing = missing_mask(ids, camera)
-    if missing is None or not missing.any():
-        return None
-    return np.asarray(share, np.float64)[:, missing].sum(1)
+    """read_missing's loss alone: (m,), or None where nothing is missing or can be read."""
+    return read_missing(ids, share, camera)[1]

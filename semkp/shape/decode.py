@@ -53,7 +53,7 @@ import torch
 
 from semkp.errors import SemkpError
 from semkp.shape.cameras import (MISSING_ALONE, MISSING_FREE, MISSING_WEIGHT, camera_rows, check_shares,
-                                 expected_loss, missing_mask)
+                                 read_missing)
 from semkp.shape.heat_fit import HOLE_SUPPORT, check_peak, check_share, check_support, fit_keypoints
 from semkp.shape.model import ShapeModel
 
@@ -134,21 +134,14 @@ class DecoderSettings:
                              f"{self.missing_alone}, missing_weight = {self.missing_weight}, expected each in (0, 1]")
         return self
 
-    def camera_loss(self, camera) -> np.ndarray | None:
-        """A scan's camera ids (n,) -> each keypoint's expected loss (m,) from the rig's
-        cameras it misses (semkp.shape.cameras.expected_loss), or None where the reading
-        is off or does not apply (no table, no ids, no camera missing)."""
+    def read_cameras(self, camera) -> tuple[list | None, np.ndarray | None]:
+        """A scan's camera ids (n,) -> (the rig's cameras with no point in it, [] for none;
+        each keypoint's expected loss (m,) from them, None when none is missing)
+        (semkp.shape.cameras.read_missing); (None, None) where the reading is off or
+        cannot be read (no table, no ids)."""
         if not self.missing_cameras or self.camera_ids is None:
-            return None
-        return expected_loss(self.camera_ids, self.camera_share, camera)
-
-    def missing_ids(self, camera) -> list | None:
-        """A scan's camera ids (n,) -> the rig's cameras with no point in it ([]: none),
-        or None where the reading is off or cannot be read (no table, no ids)."""
-        if not self.missing_cameras or self.camera_ids is None:
-            return None
-        mask = missing_mask(self.camera_ids, camera)
-        return None if mask is None else [int(i) for i in np.asarray(self.camera_ids)[mask]]
+            return None, None
+        return read_missing(self.camera_ids, self.camera_share, camera)
 
     def to_meta(self) -> dict:
         return asdict(self)
@@ -175,7 +168,8 @@ class Decoded:
     """keypoints (m, 3) metres; index (m,) the chosen point per keypoint (-1: placed);
     placed (m,) bool; d2 the chosen configuration's squared Mahalanobis distance under
     the shape model (its plausibility: higher is less plausible); energy; evaluated: how
-    many configurations the search scored."""
+    many configurations the search scored; missing_cameras: the rig's cameras the scan
+    misses as the decoder read them ([]: none; None: not read)."""
 
     keypoints: np.ndarray
     index: np.ndarray
@@ -183,6 +177,7 @@ class Decoded:
     d2: float
     energy: float
     evaluated: int
+    missing_cameras: list | None = None
 
 
 def unary_cost(heat: np.ndarray) -> np.ndarray:
@@ -368,11 +363,11 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
     all moved together by the joint refinement (`shape_refine`). camera (n,): the camera
     id of each point, for the missing-camera reading (None: no reading)."""
     cands = find_candidates(heat, points, settings)
-    loss = settings.camera_loss(camera)
+    missing, loss = settings.read_cameras(camera)
     if loss is not None and loss.shape[0] != heat.shape[1]:
         raise SemkpError(f"shape decoder: camera_share has {loss.shape[0]} keypoints, the heat {heat.shape[1]}")
     if not settings.heat_fit > 0 and loss is None:
-        return search(cands, model, settings)
+        return replace(search(cands, model, settings), missing_cameras=missing)
     d = search(cands, model, replace(settings, shape_refine=0.0))
     X = d.keypoints
     if settings.heat_fit > 0:
@@ -388,7 +383,8 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
             Xf = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, "free")
             X = np.where(free[:, None], Xf, X)
         weights = np.where(loss >= float(settings.missing_alone), float(settings.missing_weight), 1.0)
-    return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine), weights=weights))
+    return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine), weights=weights),
+                   missing_cameras=missing)
 
 
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
