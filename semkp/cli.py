@@ -53,6 +53,17 @@ def set_threads(threads, app: str) -> int | None:
     return threads
 
 
+def parse_bool(value) -> bool:
+    """true / false: a bool, or a word of a command line (true, 1, yes, on / false, 0, no,
+    off, any case) -> bool; ValueError naming the value otherwise."""
+    v = str(value).strip().lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"{value!r}: expected true or false")
+
+
 @functools.lru_cache(maxsize=None)
 def _conf_values(config_name: str) -> dict:
     import yaml

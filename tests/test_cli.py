@@ -69,3 +69,13 @@ def test_a_bad_train_thread_count_is_named(bad, torch_threads):
     from semkp.train import set_torch_threads
     with pytest.raises(SemkpError, match=rf"^torch_threads={bad!r}, expected auto or a positive whole number$"):
         set_torch_threads(_train_cfg(bad))
+
+
+def test_parse_bool_takes_a_command_lines_words_for_true_and_false():
+    from semkp.cli import parse_bool
+    for v in (True, "true", "1", "YES", " on "):
+        assert parse_bool(v) is True
+    for v in (False, "false", "0", "No", "off"):
+        assert parse_bool(v) is False
+    with pytest.raises(ValueError, match="'maybe': expected true or false"):
+        parse_bool("maybe")

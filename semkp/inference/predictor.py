@@ -200,7 +200,8 @@ class Predictor:
         """A command's `missing_cameras=` (true / false: the shape decoder's missing-camera
         reading, docs/shape.md) over the checkpoint's; None keeps it. SemkpError (naming the
         checkpoint) without a shape decoder or for a value that is not true or false."""
-        self._set_decoder_setting("missing_cameras", value, "true or false", _truth)
+        from semkp.cli import parse_bool
+        self._set_decoder_setting("missing_cameras", value, "true or false", parse_bool)
 
     def set_decoder_overrides(self, shape_refine=None, heat_fit=None, missing_cameras=None) -> None:
         """A command's shape-decoder overrides at once (set_shape_refine, set_heat_fit,
@@ -275,18 +276,6 @@ class Predictor:
         return {"heat": h[0].float().cpu().numpy(), **self.keypoints_of(h, x, method, radius, camera),
                 "confidence": confidence(h)[0].cpu().numpy(),
                 "peak": peak_index(h)[0].cpu().numpy()}
-
-
-def _truth(value) -> bool:
-    """true / false (bool, or a word of a command line) -> bool; ValueError otherwise."""
-    if isinstance(value, bool):
-        return value
-    v = str(value).strip().lower()
-    if v in ("true", "1", "yes", "on"):
-        return True
-    if v in ("false", "0", "no", "off"):
-        return False
-    raise ValueError(value)
 
 
 def resolve_device(device: str | None) -> torch.device:

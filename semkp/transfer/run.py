@@ -350,12 +350,11 @@ def parse_args(argv: Sequence[str]) -> dict:
 
 
 def _bool(value: str, key: str) -> bool:
-    v = str(value).strip().lower()
-    if v in ("1", "true", "yes", "on"):
-        return True
-    if v in ("0", "false", "no", "off"):
-        return False
-    raise SemkpError(f"transfer: {key}={value}: expected true or false")
+    from semkp.cli import parse_bool
+    try:
+        return parse_bool(value)
+    except ValueError:
+        raise SemkpError(f"transfer: {key}={value}: expected true or false") from None
 
 
 def main(argv: Sequence[str]) -> int:
