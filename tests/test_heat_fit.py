@@ -170,6 +170,14 @@ def test_the_peak_blend_is_the_share_weighted_mean_of_the_two_fits():
     hole = np.linalg.norm(local[0].numpy() - free[0].numpy())
     assert hole > 5e-4 and np.linalg.norm(blend(0.25)[0].numpy() - local[0].numpy()) == pytest.approx(hole / 4)
     assert np.linalg.norm(free[0].numpy() - FLAT_KEY) < 1e-6
+    # with_free: the fit asked for and the free one from one selection, each bit for bit
+    # as its own call gives it (the missing-camera reading takes both this way)
+    for peak in ("local", "blend", "free"):
+        fit, also = fit_keypoints(h, p, x0, radius=0.2, peak=peak, share=0.25, with_free=True)
+        assert torch.equal(fit[0], fit_keypoints(h, p, x0, radius=0.2, peak=peak, share=0.25)[0])
+        assert torch.equal(also[0], free)
+    off = fit_keypoints(h, p, x0, radius=0.0, with_free=True)
+    assert torch.equal(off[0], x0) and torch.equal(off[1], x0)
 
 
 def test_on_a_curved_surface_the_fit_stays_within_its_tangent_plane_error():

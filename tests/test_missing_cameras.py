@@ -56,6 +56,13 @@ def test_the_expected_loss_sums_the_missing_cameras_shares():
     assert expected_loss(ids, share, [3, 3, 3]) is None          # one id only: ids unknown
     assert expected_loss(ids, share, [1, 2, 9]) is None          # an id the rig has not: another rig
     assert expected_loss(None, None, [1, 2]) is None and expected_loss(ids, share, None) is None
+    # the ids are counted (bincount) where they are small non-negative integers, else by
+    # np.unique: the same answer for every dtype
+    for c in (np.array([3, 1], np.uint8), np.array([3, 1], np.int16), np.array([3.0, 1.0]),
+              torch.tensor([3, 1])):
+        np.testing.assert_array_equal(missing_mask(ids, c), [False, True, False, True])
+    assert missing_mask(ids, np.array([-1, 3, 1])) is None       # -1: not a camera of the rig
+    assert missing_mask([1, 70000], np.array([70000, 1, 1])).tolist() == [False, False]
 
 
 def test_bad_tables_are_refused_in_one_line():

@@ -42,6 +42,9 @@ MISSING_ALONE = 0.8
 #: 0.1 gave the lost rows' leg tops the lowest validation error of 0.02, 0.1 and 0.3 for
 #: both recipes (experiments/missing_cameras/val_gate_*.txt).
 MISSING_WEIGHT = 0.1
+#: Camera ids below this are counted by a bincount (a rig has tens of cameras); others
+#: by np.unique.
+MAX_ID = 1 << 16
 
 
 def keypoint_camera_counts(points: np.ndarray, camera: np.ndarray, keypoints: np.ndarray,
@@ -101,7 +104,11 @@ def missing_mask(ids, camera) -> np.ndarray | None:
     (another rig)."""
     if ids is None or camera is None:
         return None
-    present = np.unique(np.asarray(camera, np.int64).reshape(-1))
+    c = np.asarray(camera).reshape(-1)
+    if c.size and c.dtype.kind in "iu" and 0 <= c.min() and c.max() < MAX_ID:
+        present = np.flatnonzero(np.bincount(c))   # ~20x faster than np.unique on a scan
+    else:
+        present = np.unique(np.asarray(c, np.int64))
     rig = np.asarray(ids, np.int64)
     if present.size < 2 or not np.isin(present, rig).all():
         return None

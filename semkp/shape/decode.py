@@ -69,6 +69,8 @@ HEAT_EPS = 1e-4
 BALL_SLACK = 1e-5
 #: Configurations scored at once in the branch-and-bound search.
 CHUNK = 4096
+#: Rows of the mode test computed at once (its cost is the (t, t) matrix of distances).
+NMS_BLOCK = 128
 
 
 @dataclass
@@ -220,12 +222,15 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     # |p_i - p_j|^2 < r2  <=>  |p_j|^2 - 2 p_i.p_j < r2 - |p_i|^2. The right side's
     # |p_j|^2 - 2 p_i.p_j is one batched product of [-2 p_i, 1] and [p_j, |p_j|^2]
     # (torch.cdist is ~10x slower here), added in the same call to the +inf of "j is
-    # not earlier than i"; then the nearest earlier point by one float amin
-    ones = torch.ones(m, t, 1, dtype=pj.dtype)
-    a = torch.cat([pj * -2.0, ones], -1)                                   # (m, t, 4)
-    b = torch.cat([pj, sq.unsqueeze(-1)], -1)                              # (m, t, 4)
-    g = torch.baddbmm(_not_earlier(t), a, b.transpose(1, 2))               # (m, t, t)
-    is_mode = g.amin(-1) >= r2 - sq                                        # (m, t)
+    # not earlier than i"; then the nearest earlier point by one float amin. Row i needs
+    # columns j < i only: blocks of NMS_BLOCK rows, each to its last column (~3/5 of it)
+    a = torch.cat([pj * -2.0, torch.ones(m, t, 1, dtype=pj.dtype)], -1)  # (m, t, 4)
+    bt = torch.cat([pj, sq.unsqueeze(-1)], -1).transpose(1, 2).contiguous()  # (m, 4, t)
+    mask = _not_earlier(t)
+    nearest = torch.cat([torch.baddbmm(mask[lo:lo + NMS_BLOCK, :lo + NMS_BLOCK], a[:, lo:lo + NMS_BLOCK],
+                                       bt[:, :, :lo + NMS_BLOCK]).amin(-1)
+                         for lo in range(0, t, NMS_BLOCK)], 1)             # (m, t)
+    is_mode = nearest >= r2 - sq                                           # (m, t)
     floor = vals[0] * float(s.min_relative_heat)                           # (m,)
     ok = is_mode & (vals.T >= floor[:, None]) & (vals.T >= 0)              # (m, t)
     # the first n_candidates modes of each keypoint, in order of heat
@@ -252,9 +257,12 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     c_aug = torch.cat([centre, torch.ones(len(centre), 1), centre.square().sum(1, keepdim=True)], 1)
     p_aug = torch.cat([p * -2.0, p.square().sum(1, keepdim=True), torch.ones(n, 1)], 1)
     d2 = c_aug @ p_aug.T                                                   # (mK, n)
-    # a ball holds a few hundred of the n points: sum over those pairs only
+    # a ball holds a few hundred of the n points: sum over those pairs only, looked for
+    # among the points near some centre (the same pairs in the same order, ~3x cheaper)
     ball2 = float(s.radius) ** 2
-    ci, pi = torch.nonzero(d2 <= ball2 + BALL_SLACK, as_tuple=True)
+    near = (d2.amin(0) <= ball2 + BALL_SLACK).nonzero().squeeze(1)
+    ci, pi = torch.nonzero(d2[:, near] <= ball2 + BALL_SLACK, as_tuple=True)
+    pi = near[pi]
     inside = (p[pi] - centre[ci]).square().sum(-1) <= ball2
     ci, pi = ci[inside], pi[inside]
     w = h[pi, chan[ci]]
@@ -370,33 +378,34 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
         return replace(search(cands, model, settings), missing_cameras=missing)
     d = search(cands, model, replace(settings, shape_refine=0.0))
     X = d.keypoints
+    # in a hole the local fit is pulled to the rim, the free peak is not: a keypoint that
+    # lost missing_free of its points takes the free fit. A blend already holds its share
+    # of it; replacing the blend cost KPConv's occluded keypoint +0.06 cm (docs/shape.md)
+    free = None if loss is None else (loss >= float(settings.missing_free)) & ~np.asarray(d.placed, bool)
+    with_free = settings.heat_fit > 0 and settings.heat_fit_peak != "blend" and free is not None and free.any()
     if settings.heat_fit > 0:
         X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak,
-                         settings.support_ref, settings.hole_support, settings.heat_fit_share)
-    weights = None
-    if loss is not None:
-        free = (loss >= float(settings.missing_free)) & ~np.asarray(d.placed, bool)
-        if settings.heat_fit > 0 and settings.heat_fit_peak != "blend" and free.any():
-            # in a hole the local fit is pulled to the rim; the free peak is not. A blend
-            # already holds its share of the free fit, and replacing it cost KPConv's
-            # occluded keypoint +0.06 cm (the thirty-second test, docs/shape.md)
-            Xf = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, "free")
-            X = np.where(free[:, None], Xf, X)
-        weights = np.where(loss >= float(settings.missing_alone), float(settings.missing_weight), 1.0)
+                         settings.support_ref, settings.hole_support, settings.heat_fit_share, with_free)
+        X = np.where(free[:, None], X[1], X[0]) if with_free else X
+    weights = None if loss is None else np.where(loss >= float(settings.missing_alone),
+                                                 float(settings.missing_weight), 1.0)
     return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine), weights=weights),
                    missing_cameras=missing)
 
 
 def fit_searched(heat: torch.Tensor, points: torch.Tensor, keypoints: np.ndarray,
                  placed: np.ndarray, radius: float, peak: str = "local", support_ref=None,
-                 hole_support: float = HOLE_SUPPORT, share: float = 0.0) -> np.ndarray:
+                 hole_support: float = HOLE_SUPPORT, share: float = 0.0, with_free: bool = False):
     """The searched keypoints (m, 3) metres, each fitted to its heat within `radius`
     (semkp.shape.heat_fit; peak, support_ref, hole_support and share as it takes them)
-    but a placed one (it has no heat to fit) -> (m, 3)."""
+    but a placed one (it has no heat to fit) -> (m, 3); with_free: (that, the free-peak
+    fit), from one selection of points."""
     start = torch.from_numpy(np.asarray(keypoints, np.float64))[None]
-    X = fit_keypoints(heat[None], points[None], start, float(radius), peak=peak,
-                      support_ref=support_ref, hole_support=hole_support, share=share)[0].numpy()
-    return np.where(np.asarray(placed, bool)[:, None], keypoints, X)
+    out = fit_keypoints(heat[None], points[None], start, float(radius), peak=peak, support_ref=support_ref,
+                        hole_support=hole_support, share=share, with_free=with_free)
+    keep = np.asarray(placed, bool)[:, None]
+    fits = [np.where(keep, keypoints, X[0].numpy()) for X in (out if with_free else (out,))]
+    return tuple(fits) if with_free else fits[0]
 
 
 @dataclass

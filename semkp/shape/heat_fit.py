@@ -152,17 +152,20 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
                   radius: float, min_relative: float = MIN_RELATIVE,
                   robust_scale: float = ROBUST_SCALE, peak: str = "local",
                   support_ref=None, hole_support: float = HOLE_SUPPORT,
-                  share: float = 0.0) -> torch.Tensor:
+                  share: float = 0.0, with_free: bool = False):
     """heat (B, n, m), points (B, n, 3), start (B, m, 3) metres -> (B, m, 3) metres,
     each keypoint fitted to its heat around its start (module docstring). radius 0:
     the start, unchanged. peak "local": the heats are read against the hottest point
     near the start; "free": the peak height is a free unknown (_free_peak); "hole":
     local, but free where the local fit's keypoint has lost its support (hole_mask, with
     support_ref (m,) the reference counts and hole_support the threshold); "blend":
-    (1 - share) * local + share * free, the local fit where the free one failed."""
+    (1 - share) * local + share * free, the local fit where the free one failed.
+    with_free: -> (that fit, the free-peak fit (B, m, 3)), both from one selection of
+    points (the free one exactly as peak "free" gives it; the missing-camera reading
+    wants both, and the selection is most of a fit's time outside the iterations)."""
     check_fit(radius, min_relative, robust_scale, peak, support_ref, hole_support, share)
     if radius == 0:
-        return start.clone()
+        return (start.clone(), start.clone()) if with_free else start.clone()
     B, n, m = heat.shape
     h = heat.detach().double()
     p = points.detach().double()
@@ -212,7 +215,7 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
         ok = (count >= MIN_POINTS) & (s > 0) & ((x - x0).norm(dim=-1) <= radius) & torch.isfinite(x).all(-1)
         return torch.where(ok.unsqueeze(-1), x, x0), ok
 
-    if peak != "local":
+    if peak != "local" or with_free:
         free, free_ok = placed(_free_peak(*(t.cpu().numpy() for t in (qu0, qu1, qn2, top, vf))))
     if peak != "free":
         r = torch.sqrt(-torch.log(top.clamp(RATIO_EPS, 1.0)))               # (B, m, K)
@@ -228,7 +231,8 @@ def fit_keypoints(heat: torch.Tensor, points: torch.Tensor, start: torch.Tensor,
     else:  # the free peak only where the local fit's keypoint has few points around it
         hole = hole_mask(support_counts(p, local), support_ref, hole_support) & free_ok
         out = torch.where(hole.unsqueeze(-1), free, local)
-    return out.to(dtype=start.dtype, device=start.device)
+    back = lambda x: x.to(dtype=start.dtype, device=start.device)
+    return (back(out), back(free)) if with_free else back(out)
 
 
 def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
@@ -247,7 +251,7 @@ def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
         e = dist + s[..., None] * neg_r                                     # dist - s r
         root = np.sqrt(1.0 + e * e / c2)
         cost = (vf * (root - 1.0)).sum(-1) * (2.0 * c2)
-        return np.stack([du0, du1, dist, e, root]), cost
+        return [du0, du1, dist, e, root], cost
 
     # start: x at the start, s by least squares given x
     a = np.zeros((3,) + qu0.shape[:-1])                                     # a0, a1, s
@@ -255,11 +259,17 @@ def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
     a[2] = (vf * dist * r).sum(-1) / np.maximum((vf * r * r).sum(-1), 1e-12)
     state, cost = residual(*a)
     lam = np.full_like(cost, DAMPING)
+    # the Jacobian (B, m, 3, K), written in place each step through J (3, B, m, K), a
+    # view of it; its last row, -r, does not change
+    Jm = np.empty(qu0.shape[:-1] + (3, qu0.shape[-1]))
+    J = np.moveaxis(Jm, -2, 0)
+    J[2] = neg_r
     for _ in range(ITERATIONS):
         du0, du1, dist, e, root = state
-        J = np.stack([du0 / dist, du1 / dist, neg_r], -2)                   # (B, m, 3, K)
-        Jw = J * (vf / root)[..., None, :]
-        A = Jw @ J.swapaxes(-1, -2)                                         # (B, m, 3, 3)
+        np.divide(du0, dist, out=J[0])
+        np.divide(du1, dist, out=J[1])
+        Jw = Jm * (vf / root)[..., None, :]
+        A = Jw @ Jm.swapaxes(-1, -2)                                        # (B, m, 3, 3)
         g = (Jw @ e[..., None])[..., 0]                                     # (B, m, 3)
         A = A + lam[..., None, None] * (A * eye) + 1e-12 * eye
         step = np.linalg.solve(A, -g[..., None])[..., 0]
@@ -267,7 +277,8 @@ def _levenberg_marquardt(qu0, qu1, qn2, r, vf, c2: float):
         state_new, cost_new = residual(*a_new)
         better = cost_new < cost
         a = np.where(better, a_new, a)
-        state = np.where(better[..., None], state_new, state)
+        kept = better[..., None]
+        state = [np.where(kept, x, y) for x, y in zip(state_new, state)]
         cost = np.where(better, cost_new, cost)
         lam = np.clip(np.where(better, lam * 0.5, lam * 10.0), 1e-9, 1e9)
     return a
