@@ -233,7 +233,7 @@ class KeypointModule(L.LightningModule):
         files = getattr(dm, "files", None) or {}
         if not self.hparams.shape_decoder or not files.get("train") or not files.get("val"):
             return  # switched off, or no validation split to choose its weight on
-        from semkp.shape.decode import DecoderSettings
+        from semkp.shape.settings import DecoderSettings
         from semkp.shape.fit import configurations_of, fit_decoder
         from semkp.shape.model import check_build_sigma
         try:

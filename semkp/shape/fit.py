@@ -28,7 +28,8 @@ from lightning.fabric.utilities.apply_func import move_data_to_device
 from semkp import io
 from semkp.errors import SemkpError
 from semkp.shape.cameras import fit_shares
-from semkp.shape.decode import DecoderSettings, ShapeDecoder, find_candidates, fit_searched, search
+from semkp.shape.decode import ShapeDecoder, find_candidates, fit_searched, search
+from semkp.shape.settings import DecoderSettings
 from semkp.shape.heat_fit import support_counts
 from semkp.shape.model import ShapeModel
 

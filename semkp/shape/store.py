@@ -23,7 +23,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp import pretrained
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
-    from semkp.shape.decode import DecoderSettings
+    from semkp.shape.settings import DecoderSettings
     from semkp.shape.fit import (BUILD_SIGMA, WEIGHTS, check_weight, configurations_of, fit_decoder,
                                  read_annotation_folder)
     from semkp.shape.model import check_build_sigma
