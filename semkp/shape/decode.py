@@ -189,13 +189,12 @@ def find_candidates(heat: torch.Tensor, points: torch.Tensor, s: DecoderSettings
     acc = torch.zeros(len(centre), 3, dtype=p.dtype).index_add_(0, ci, w.unsqueeze(1) * p[pi])
     mean = acc / tot.clamp_min(1e-12).unsqueeze(-1)
     refined = torch.where((tot > 0).unsqueeze(-1), mean, centre).reshape(m, -1, 3)
-    positions, index, unary = [], [], []
-    for j in range(m):
-        keep = valid[j]
-        positions.append(refined[j][keep].double().numpy())
-        index.append(picks[j][keep].numpy())
-        unary.append(unary_cost(pick_vals[j][keep].double().numpy()))
-    return Candidates(positions, index, unary, peak=vals[0].double().numpy())
+    # each keypoint's valid candidates: the flat (row-major) selection cut at the counts
+    keep = valid.numpy()
+    cut = np.cumsum(keep.sum(1))[:-1]
+    split = lambda a: np.split(a[keep], cut)
+    return Candidates(split(refined.double().numpy()), split(picks.numpy()),
+                      split(unary_cost(pick_vals.double().numpy())), peak=vals[0].double().numpy())
 
 
 def search(cands: Candidates, model: ShapeModel, s: DecoderSettings) -> Decoded:
