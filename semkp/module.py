@@ -76,7 +76,7 @@ class KeypointModule(L.LightningModule):
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
                  shape_refine: bool, shape_fit: bool, shape_build_sigma: float, shape_fit_peak: str,
-                 shape_cameras: bool, meta: dict | None = None):
+                 shape_cameras: bool, shape_refine_after_fit: bool, meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -244,6 +244,7 @@ class KeypointModule(L.LightningModule):
                                           refine=bool(self.hparams.shape_refine),
                                           heat_fit=bool(self.hparams.shape_fit),
                                           cameras=bool(self.hparams.shape_cameras),
+                                          refine_after_fit=bool(self.hparams.shape_refine_after_fit),
                                           build_sigma=check_build_sigma(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)

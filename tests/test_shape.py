@@ -351,6 +351,39 @@ def test_choose_settings_takes_the_smallest_heat_fit_radius_as_good_as_the_best(
     assert no_fit.heat_fit == 0.0
 
 
+def test_choose_settings_chooses_tau_again_on_the_fitted_keypoints():
+    """With refine_after_fit, after the radius: tau again, the smallest within 1 % of the best validation RMSE of
+    the refinement of the fitted keypoints (by hand here), and the lost keypoint's weight
+    scaled by tau_after / tau_first, so its variance stays tau_first / missing_weight."""
+    from semkp.shape.decode import fit_searched
+    from semkp.shape.fit import rmse_cm
+    scans = [cloud_with_heat(decoy_heat=0.0, seed=s)[:2] + (COW,) for s in range(3)]
+    grid = (1e-4, 1e-3, 1e-2)
+    kw = dict(weights=(0.1,), missing_heats=(0.05,), shape_refines=grid, heat_fits=(0.0, 0.2))
+    model, settings, report = choose_settings(herd(), PERM, scans, refine_after_fit=True, **kw)
+    _, default, default_report = choose_settings(herd(), PERM, scans, **kw)
+    first = report["shape_refine_first"]
+    # off (the default): the first tau and the stored weight, the scores reported alike
+    assert default.shape_refine == first and default.missing_weight == 0.1 and not default_report["refine_after_fit"]
+    assert default_report["val_rmse_cm_by_shape_refine_after_fit"] == report["val_rmse_cm_by_shape_refine_after_fit"]
+    assert first == min(t for t, r in ((float(k), v) for k, v in report["val_rmse_cm_by_shape_refine"].items())
+                        if r <= min(report["val_rmse_cm_by_shape_refine"].values()) * 1.01)
+    s0 = replace(settings, shape_refine=0.0, heat_fit=0.0)
+    truth = np.stack([k for _, _, k in scans])
+    X = []
+    for h, p, _ in scans:
+        d = search(find_candidates(h, p, s0), model, s0)
+        X.append(fit_searched(h, p, d.keypoints, d.placed, settings.heat_fit) if settings.heat_fit > 0
+                 else d.keypoints)
+    by_hand = {t: rmse_cm(model.map_refine(np.stack(X), t), truth) for t in grid}
+    assert {float(k): v for k, v in report["val_rmse_cm_by_shape_refine_after_fit"].items()} == pytest.approx(by_hand)
+    after = min(t for t, r in by_hand.items() if r <= min(by_hand.values()) * 1.01)
+    assert settings.shape_refine == report["shape_refine"] == after
+    assert settings.missing_weight == report["missing_weight"] == pytest.approx(min(1.0, 0.1 * after / first))
+    assert settings.shape_refine / settings.missing_weight == pytest.approx(first / 0.1) or settings.missing_weight == 1.0
+    assert DecoderSettings.from_meta(settings.to_meta()) == settings
+
+
 def test_choose_settings_with_the_peak_hole_stores_each_keypoints_reference_support():
     """The radius is chosen as with the local peak; then each keypoint's reference is the
     median over the validation scans of the points within 8 cm of its fitted place, and

@@ -13,4 +13,5 @@ shape_fit: true             # ... and the heat fit's radius at that variance (fa
 shape_build_sigma: 0.1      # ... its covariance widened by a per-axis scale of this sd, aug=all's scale.sigma (0: the herd's own; docs/shape.md)
 shape_fit_peak: local       # ... and how that fit reads the heats: local | free | hole | blend (its share chosen on validation; docs/shape.md)
 shape_cameras: true         # ... and store the rig's camera table from the validation scans: a scan that misses cameras is read for it (false: none; docs/shape.md)
+shape_refine_after_fit: false  # ... and choose the joint refinement's variance again after the heat fit, the lost keypoint's weight scaled (tested, not the default: docs/shape.md)
 scheduler_interval: epoch   # the LR schedule steps per epoch (optim T_max: epochs) or per step (T_max: steps)

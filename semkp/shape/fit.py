@@ -8,7 +8,8 @@
   smallest weight whose validation RMSE is within TOLERANCE of the best one: the shape
   term only as strong as the validation scans ask for; at it, the cheapest placement
   within TOLERANCE), then the joint refinement's `shape_refine` the same way (unless
-  switched off).
+  switched off), the heat fit's radius at it, and optionally `shape_refine` again on the
+  fitted keypoints (the lost keypoint's weight scaled to keep its variance).
   Never a test set.
 - `fit_decoder(...)`: both, for a network, annotations and a validation loader
   (training's last step, and `python -m semkp.shape` for an existing checkpoint), and
@@ -127,7 +128,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
                     tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINE_GRID,
                     build_sigma: float = BUILD_SIGMA, heat_fits: Sequence[float] = HEAT_FIT_GRID,
-                    share_grid: Sequence[float] = SHARE_GRID):
+                    share_grid: Sequence[float] = SHARE_GRID, refine_after_fit: bool = False):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -141,7 +142,11 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     within `tolerance` of its best; at that, the smallest of `heat_fits` (the heat fit's
     radius) within `tolerance` of its best (with the peaks "hole" and "blend": at the
     local peak, then each keypoint's reference support at that radius, or the share of
-    the free-peak fit of SHARE_GRID with the lowest validation RMSE). `build_sigma` widens the shape model's covariance by a
+    the free-peak fit of SHARE_GRID with the lowest validation RMSE); with
+    `refine_after_fit`, then `shape_refine` again, the smallest within `tolerance` of its
+    best on the fitted keypoints, with `missing_weight` scaled by the new tau over the
+    first (a keypoint the missing-camera reading leaves to the shape model keeps its
+    variance; experiments/tau_after_fit/). `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
@@ -205,6 +210,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
         X = np.stack([fit_searched(h, p, d.keypoints, d.placed, radius, "hole", settings.support_ref,
                                    settings.hole_support) for (h, p), d in zip(clouds, searched[chosen])])
         hole_rmse = rmse_cm(model.map_refine(X, tau), truth)
+    X_fit = fitted[radius] if base.heat_fit_peak != "hole" or radius == 0 else X
     by_share = None
     if base.heat_fit_peak == "blend" and radius > 0:
         # both fits once (fit_keypoints blends only where the free fit succeeds: share 1
@@ -216,11 +222,27 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     for a in share_grid}
         best_share = min(by_share.values())
         settings = replace(settings, heat_fit_share=min(a for a, v in by_share.items() if v == best_share))
+        X_fit = (1.0 - settings.heat_fit_share) * local + settings.heat_fit_share * free
+    # refine_after_fit: tau again, on the fitted keypoints. They are surer than the
+    # searched modes tau was chosen on, and that tau pulls them too hard (KPConv's recipe:
+    # validation 2.10 cm without the refinement, 2.38 with it; experiments/tau_after_fit/).
+    # A keypoint the missing-camera reading leaves to the shape model keeps its variance
+    # (tau_first / missing_weight): its weight scales with tau, the pull the thirteenth
+    # test kept tau_first for
+    by_tau_after = {float(t): rmse_cm(model.map_refine(X_fit, float(t)), truth) for t in shape_refines}
+    best_after = min(by_tau_after.values())
+    tau_after = min(t for t, r in by_tau_after.items() if r <= best_after * (1.0 + tolerance))
+    if refine_after_fit and tau > 0:
+        settings = replace(settings, shape_refine=tau_after,
+                           missing_weight=min(1.0, float(base.missing_weight) * tau_after / tau))
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
               "val_rmse_cm_by_shape_refine": {f"{t:g}": r for t, r in by_tau.items()},
-              "shape_refine": tau, "build_sigma": model.build_sigma,
+              "shape_refine_first": tau, "shape_refine": settings.shape_refine,
+              "refine_after_fit": bool(refine_after_fit),
+              "val_rmse_cm_by_shape_refine_after_fit": {f"{t:g}": r for t, r in by_tau_after.items()},
+              "missing_weight": settings.missing_weight, "build_sigma": model.build_sigma,
               "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in by_radius.items()},
               "heat_fit": radius, "heat_fit_peak": settings.heat_fit_peak,
               "n_fit": model.n_fit}
@@ -262,12 +284,14 @@ def heats_of(net: torch.nn.Module, loader, device: torch.device | str = "cpu",
 def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, flip_permutation,
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
                 mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA,
-                heat_fit: bool = True, weights: Sequence[float] = WEIGHTS, cameras: bool = True):
+                heat_fit: bool = True, weights: Sequence[float] = WEIGHTS, cameras: bool = True,
+                refine_after_fit: bool = False):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
     unless `mirror` is off; the joint refinement's variance too with `refine`, and the
-    heat fit's radius with `heat_fit`; the
+    heat fit's radius with `heat_fit`, and the variance again after it with
+    `refine_after_fit`; the
     covariance widened by a per-axis scale of sd `build_sigma`; the shape weights tried:
     `weights`, WEIGHTS by default); with `cameras`, the rig's camera table of the
     missing-camera reading from the same (clean) validation scans (semkp.shape.cameras;
@@ -278,7 +302,8 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
                                               weights=weights,
                                               shape_refines=SHAPE_REFINE_GRID if refine else (0.0,),
                                               build_sigma=build_sigma,
-                                              heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,))
+                                              heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,),
+                                              refine_after_fit=refine_after_fit)
     report["mirror"] = bool(mirror)
     table = fit_shares((p.numpy(), c, k) for _, p, k, c in heats) if cameras else None
     if table is not None:

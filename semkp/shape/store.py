@@ -51,6 +51,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device, base=base,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
+                                  refine_after_fit=bool(cfg.get("refine_after_fit", False)),
                                   build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)),
                                   weights=weights, cameras=bool(cfg.get("cameras", True)))
     report["fitted_on"] = source
