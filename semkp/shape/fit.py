@@ -201,6 +201,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     radius = min(r for r, v in by_radius.items() if v <= best_radius * (1.0 + tolerance))
     settings = replace(settings, shape_refine=tau, heat_fit=radius)
     hole_rmse = None
+    X_fit = fitted[radius]   # the fitted keypoints as the chosen peak reads them
     if base.heat_fit_peak == "hole" and radius > 0:
         # each keypoint's reference support: the median over the clean validation scans of
         # the points around its fitted place (a hole is read against it)
@@ -210,7 +211,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
         X = np.stack([fit_searched(h, p, d.keypoints, d.placed, radius, "hole", settings.support_ref,
                                    settings.hole_support) for (h, p), d in zip(clouds, searched[chosen])])
         hole_rmse = rmse_cm(model.map_refine(X, tau), truth)
-    X_fit = fitted[radius] if base.heat_fit_peak != "hole" or radius == 0 else X
+        X_fit = X
     by_share = None
     if base.heat_fit_peak == "blend" and radius > 0:
         # both fits once (fit_keypoints blends only where the free fit succeeds: share 1
