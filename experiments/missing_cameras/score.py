@@ -56,6 +56,12 @@ def fault_rows(path: Path) -> dict:
     return {(r["fault"], r["severity"]): r for r in json.loads(path.read_text())["checkpoints"][0]["rows"]}
 
 
+def fault_cell(r: dict) -> str:
+    """A robustness row -> "RMSE (xRATIO [LOW, HIGH])" of its affected keypoints."""
+    return (f"{r['rmse_affected_cm']:.2f} (x{r['ratio_affected']:.2f} "
+            f"[{r['ratio_affected_low']:.2f}, {r['ratio_affected_high']:.2f}])")
+
+
 def score_model(root: Path, b: str, title: str, test: str) -> bool:
     on, off = {}, {}
     for arm, d in (("on", on), ("off", off)):
@@ -101,9 +107,7 @@ def score_model(root: Path, b: str, title: str, test: str) -> bool:
         else:
             ok = delta <= (0.02 if key == OCCLUDED else 0.1)
         c3 &= ok
-        cell = lambda r: (f"{r['rmse_affected_cm']:.2f} (x{r['ratio_affected']:.2f} "
-                          f"[{r['ratio_affected_low']:.2f}, {r['ratio_affected_high']:.2f}])")
-        print(f"| {key[0]} {key[1]} | {cell(a)} | {cell(z)} | {delta:+.2f}{'' if ok else ' (fails)'} |")
+        print(f"| {key[0]} {key[1]} | {fault_cell(a)} | {fault_cell(z)} | {delta:+.2f}{'' if ok else ' (fails)'} |")
     print(f"\n- 3. the lost rows and the occluded keypoint lower (thirty-third, KPConv: the occluded "
           f"keypoint at most +0.02), drop_random at most +0.1: {'met' if c3 else 'NOT met'}")
     r = on["faults"][OCCLUDED]

@@ -19,7 +19,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from semkp import io
-from semkp.data import datamodule_for_checkpoint
+from semkp.data import datamodule_for_checkpoint, find_scans
 from semkp.inference import input_rows, load_model
 from semkp.shape.decode import _one_placed_mask, _score, decode_scan, find_candidates, search
 from semkp.transfer.collections import FACTORS, REFERENCE
@@ -86,7 +86,7 @@ def main() -> None:
     folders.update(ensure_collections([f for f in ood if f.name in AT_96], "default", 96))
     parts, names = [], []
     for f in ood:
-        r = score_files(pred, io_files(folders[f.name]))
+        r = score_files(pred, find_scans(folders[f.name]))
         parts.append(r)
         names += [f.name] * len(r["rmse"])
         print(f"{label} {f.name}: {len(r['rmse'])} scans, RMSE {np.sqrt(np.mean(r['rmse'] ** 2)):.2f} cm", flush=True)
@@ -95,11 +95,6 @@ def main() -> None:
     (HERE / "raw").mkdir(exist_ok=True)
     np.savez(HERE / "raw" / f"{label}.npz", **res)
     print(f"{label}: val {len(val['rmse'])} scans, OOD {len(names)} scans")
-
-
-def io_files(folder):
-    from semkp.data import find_scans
-    return find_scans(folder)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,8 @@ def _load(name: str, path: Path):
 
 _t33 = _load("missing_cameras_score", HERE.parent / "missing_cameras" / "score.py")
 OCCLUDED, RANDOM, ROWS = _t33.OCCLUDED, _t33.RANDOM, _t33.ROWS
-fault_rows, test_errors, transfer_errors = _t33.fault_rows, _t33.test_errors, _t33.transfer_errors
+fault_rows, fault_cell = _t33.fault_rows, _t33.fault_cell
+test_errors, transfer_errors = _t33.test_errors, _t33.transfer_errors
 REFERENCE, rmse, paired_difference = _t33.REFERENCE, _t33.rmse, _t33.paired_difference
 
 MODELS = {"pn2": "bundled PointNet++ (seed 42)", "kp": "KPConv recipe (seed 42)"}
@@ -73,9 +74,8 @@ def score_model(root: Path, b: str, title: str) -> bool:
         bound = 0.05 if key == OCCLUDED else 0.3 if key in ROWS else 0.1
         ok = delta <= bound
         c3 &= ok
-        cell = lambda r: (f"{r['rmse_affected_cm']:.2f} (x{r['ratio_affected']:.2f} "
-                          f"[{r['ratio_affected_low']:.2f}, {r['ratio_affected_high']:.2f}])")
-        print(f"| {key[0]} {key[1]} | {cell(a)} | {cell(z)} | {delta:+.2f}{'' if ok else ' (fails)'} | +{bound:g} |")
+        print(f"| {key[0]} {key[1]} | {fault_cell(a)} | {fault_cell(z)} | {delta:+.2f}{'' if ok else ' (fails)'} "
+              f"| +{bound:g} |")
     print(f"\n- 3. faults within their bounds: {'met' if c3 else 'NOT met'}")
     r = cand["faults"][OCCLUDED]
     print(f"- issue 27's ratio: x{base['faults'][OCCLUDED]['ratio_affected']:.3f} -> x{r['ratio_affected']:.3f} "
