@@ -76,6 +76,16 @@ def test_a_walk_couples_the_legs_swings_and_costs_no_draw_without_it(g):
         parse_config({**d, "posture": {**d["posture"], "gait_coupling": 1.5}})
 
 
+def test_the_walk_v5_preset_is_the_default_with_the_legs_of_one_walk(g):
+    """conf/synthetic/walk_v5.yaml: today's default, posture.gait_coupling 1 and nothing
+    else changed (the thirty-seventh test's herd)."""
+    w = load_preset("walk_v5")
+    assert w.posture.gait_coupling == 1.0
+    d, e = g.to_dict(), w.to_dict()
+    assert e["posture"].pop("gait_coupling") == 1.0
+    assert e == d and w.digest() != g.digest()
+
+
 def test_hip_keypoint_rule_moves_only_the_hip(g):
     p, _ = draw_animal(g, draw_collection(g, "pytest"), 0)
     a = build_body(p.replace(hip_keypoint_behind=0.10)).keypoints

@@ -2,7 +2,7 @@
 the look-alike test (experiments/lookalike/).
 
     python experiments/lookalike/heats.py CKPT OUT.pkl [scans=24] [collections=all]
-        [preset=default] [root=DATA_ROOT split=val]
+        [preset=default] [n_jobs=1] [root=DATA_ROOT split=val]
 
 Each scan runs through the checkpoint as semkp.transfer scores it (semkp.inference's
 input rows, seed 0; the mirror-averaged heat) and is kept as (name, points (n, 3) float32
@@ -53,7 +53,7 @@ def main(argv) -> int:
         folders = {args.get("split", "val"): Path(args["root"]) / args.get("split", "val") / io.PREPROCESSED}
     else:
         folders = ensure_collections(pick(args.get("collections", "all")), args.get("preset", "default"),
-                                     int(args.get("scans", 24)), None, 1)
+                                     int(args.get("scans", 24)), None, int(args.get("n_jobs", 1)))
     cache = {"ckpt": ckpt, "collections": {}}
     for name, folder in folders.items():
         cache["collections"][name] = scans_of(p, folder)

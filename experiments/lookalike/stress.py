@@ -83,7 +83,7 @@ def main(argv) -> int:
     snap = args.get("snap", "0") in ("1", "true")
     p = load_model(ckpt)
     dec0 = p.decoder
-    weights = [dec0.settings.weight] + [float(w) for w in args.get("weights", "0.3,1,3").split(",")]
+    weights = [dec0.settings.weight] + [float(w) for w in args.get("weights", "0.3,1,3").split(",") if w]
     decs = [ShapeDecoder(dec0.model, replace(dec0.settings, weight=w)) for w in weights]
     cache = pickle.loads(open(cache_path, "rb").read())
     print(f"{args.get('label', ckpt)}: look-alikes {shift * 100:g} cm along the race, {hotter:g} x the "
