@@ -9,7 +9,8 @@ input rows, seed 0; the mirror-averaged heat) and is kept as (name, points (n, 3
 m, heat (n, m) float32, camera ids (n,) or None, truth (m, 3) float64 m), so that the
 decoder can be run on edited heats without the network. With `root=` the scans are that
 data root's `split` (e.g. the validation scans the decoder's knobs are chosen on) instead
-of the transfer collections.
+of the transfer collections; `split=val` is the validation part of ROOT's train cohort, as
+training holds it out (semkp.data.split_cohort, conf/split/full.yaml: 10 %, seed 0).
 """
 from __future__ import annotations
 
@@ -21,10 +22,9 @@ import numpy as np
 import torch
 
 
-def scans_of(predictor, folder: Path) -> list[tuple]:
-    from semkp.data import ScanDataset, find_scans
+def scans_of(predictor, files: list[Path]) -> list[tuple]:
+    from semkp.data import ScanDataset
     from semkp.inference import input_rows
-    files = find_scans(folder)
     ds = ScanDataset(files, target=predictor.meta.get("target") or {}, schema=predictor.schema)
     out = []
     for i in range(len(ds)):
@@ -43,6 +43,7 @@ def scans_of(predictor, folder: Path) -> list[tuple]:
 
 def main(argv) -> int:
     from semkp import io
+    from semkp.data import find_scans, split_cohort
     from semkp.inference import load_model
     from semkp.transfer.collections import pick
     from semkp.transfer.run import ensure_collections
@@ -50,13 +51,18 @@ def main(argv) -> int:
     args = dict(a.split("=", 1) for a in argv[2:])
     p = load_model(ckpt)
     if "root" in args:
-        folders = {args.get("split", "val"): Path(args["root"]) / args.get("split", "val") / io.PREPROCESSED}
+        split = args.get("split", "val")
+        if split == "val":
+            files = {split: split_cohort(find_scans(Path(args["root"]) / "train" / io.PREPROCESSED), None, 0.1, 0)[1]}
+        else:
+            files = {split: find_scans(Path(args["root"]) / split / io.PREPROCESSED)}
     else:
         folders = ensure_collections(pick(args.get("collections", "all")), args.get("preset", "default"),
                                      int(args.get("scans", 24)), None, int(args.get("n_jobs", 1)))
+        files = {name: find_scans(folder) for name, folder in folders.items()}
     cache = {"ckpt": ckpt, "collections": {}}
-    for name, folder in folders.items():
-        cache["collections"][name] = scans_of(p, folder)
+    for name, fs in files.items():
+        cache["collections"][name] = scans_of(p, fs)
         print(f"{name}: {len(cache['collections'][name])} scans", flush=True)
     tmp = out_path.with_suffix(".tmp")
     tmp.write_bytes(pickle.dumps(cache, protocol=4))
