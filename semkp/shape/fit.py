@@ -128,7 +128,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
                     weights: Sequence[float] = WEIGHTS, missing_heats: Sequence[float] = MISSING_HEATS,
                     tolerance: float = TOLERANCE, shape_refines: Sequence[float] = SHAPE_REFINE_GRID,
                     build_sigma: float = BUILD_SIGMA, heat_fits: Sequence[float] = HEAT_FIT_GRID,
-                    share_grid: Sequence[float] = SHARE_GRID, refine_after_fit: bool = False):
+                    share_grid: Sequence[float] = SHARE_GRID, refine_after_fit: bool = False,
+                    refine_hit_first: bool = False):
     """Fit the shape model and choose the decoder's knobs on validation scans.
 
     configurations (N, m, 3) metres: the annotations the shape model is fitted on.
@@ -146,7 +147,9 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     `refine_after_fit`, then `shape_refine` again, the smallest within `tolerance` of its
     best on the fitted keypoints, with `missing_weight` scaled by the new tau over the
     first (a keypoint the missing-camera reading leaves to the shape model keeps its
-    variance; experiments/tau_after_fit/). `build_sigma` widens the shape model's covariance by a
+    variance; experiments/tau_after_fit/); with `refine_hit_first` too, a keypoint the
+    reading reads as hit (`missing_free`) keeps the first tau's variance as well
+    (`missing_hit_weight` = the new tau over the first; experiments/tau_hit_first/). `build_sigma` widens the shape model's covariance by a
     per-axis scale of that sd (ShapeModel.fit; 0: the herd's own covariance). Returns (ShapeModel,
     DecoderSettings, report)."""
     base = (base or DecoderSettings()).check()
@@ -235,7 +238,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     tau_after = min(t for t, r in by_tau_after.items() if r <= best_after * (1.0 + tolerance))
     if refine_after_fit and tau > 0:
         settings = replace(settings, shape_refine=tau_after,
-                           missing_weight=min(1.0, float(base.missing_weight) * tau_after / tau))
+                           missing_weight=min(1.0, float(base.missing_weight) * tau_after / tau),
+                           missing_hit_weight=min(1.0, tau_after / tau) if refine_hit_first else 1.0)
     report = {"n_val_scans": len(cands), "floor": model.floor, "network_sd_m": net_sd,
               "val_rmse_cm": {f"w={w:g},missing={mh:g}": r for (w, mh), r in table.items()},
               "weight": chosen[0], "missing_heat": chosen[1], "tolerance": tolerance,
@@ -243,7 +247,8 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
               "shape_refine_first": tau, "shape_refine": settings.shape_refine,
               "refine_after_fit": bool(refine_after_fit),
               "val_rmse_cm_by_shape_refine_after_fit": {f"{t:g}": r for t, r in by_tau_after.items()},
-              "missing_weight": settings.missing_weight, "build_sigma": model.build_sigma,
+              "missing_weight": settings.missing_weight, "refine_hit_first": bool(refine_hit_first),
+              "missing_hit_weight": settings.missing_hit_weight, "build_sigma": model.build_sigma,
               "val_rmse_cm_by_heat_fit": {f"{r:g}": v for r, v in by_radius.items()},
               "heat_fit": radius, "heat_fit_peak": settings.heat_fit_peak,
               "n_fit": model.n_fit}
@@ -286,13 +291,13 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
                 device="cpu", floor: float | None = None, base: DecoderSettings | None = None,
                 mirror: bool = True, refine: bool = True, build_sigma: float = BUILD_SIGMA,
                 heat_fit: bool = True, weights: Sequence[float] = WEIGHTS, cameras: bool = True,
-                refine_after_fit: bool = False):
+                refine_after_fit: bool = False, refine_hit_first: bool = False):
     """The shape model of `configurations` (N, m, 3) metres (the training split's
     annotations, `configurations_of`, or a user's, `read_annotation_folder`) and the
     decoder settings chosen on the validation loader's scans (heats mirror-averaged
     unless `mirror` is off; the joint refinement's variance too with `refine`, and the
     heat fit's radius with `heat_fit`, and the variance again after it with
-    `refine_after_fit`; the
+    `refine_after_fit`, a hit keypoint keeping the first with `refine_hit_first`; the
     covariance widened by a per-axis scale of sd `build_sigma`; the shape weights tried:
     `weights`, WEIGHTS by default); with `cameras`, the rig's camera table of the
     missing-camera reading from the same (clean) validation scans (semkp.shape.cameras;
@@ -304,7 +309,8 @@ def fit_decoder(net: torch.nn.Module, configurations: np.ndarray, val_loader, fl
                                               shape_refines=SHAPE_REFINE_GRID if refine else (0.0,),
                                               build_sigma=build_sigma,
                                               heat_fits=HEAT_FIT_GRID if heat_fit else (0.0,),
-                                              refine_after_fit=refine_after_fit)
+                                              refine_after_fit=refine_after_fit,
+                                              refine_hit_first=refine_hit_first)
     report["mirror"] = bool(mirror)
     table = fit_shares((p.numpy(), c, k) for _, p, k, c in heats) if cameras else None
     if table is not None:

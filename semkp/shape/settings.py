@@ -52,6 +52,10 @@ class DecoderSettings:
     missing_free: float = MISSING_FREE    # a keypoint losing this share: free-peak heat fit
     missing_alone: float = MISSING_ALONE  # ... this share: left to the shape model, its
     missing_weight: float = MISSING_WEIGHT  # observation weighted so in the refinement
+    missing_hit_weight: float = 1.0  # a keypoint losing missing_free (not missing_alone):
+                                     # its observation's weight in the refinement (< 1 where
+                                     # tau was chosen after the fit and it keeps the first
+                                     # tau's variance: semkp.shape.fit, refine_hit_first)
 
     def check(self) -> "DecoderSettings":
         if not self.weight >= 0:
@@ -71,9 +75,11 @@ class DecoderSettings:
             check_support(self.support_ref, self.hole_support, who="shape decoder")
         check_share(self.heat_fit_share, who="shape decoder")
         check_shares(self.camera_ids, self.camera_share)
-        if not (0 < self.missing_free <= 1 and 0 < self.missing_alone <= 1 and 0 < self.missing_weight <= 1):
+        if not (0 < self.missing_free <= 1 and 0 < self.missing_alone <= 1 and 0 < self.missing_weight <= 1
+                and 0 < self.missing_hit_weight <= 1):
             raise SemkpError(f"shape decoder: missing_free = {self.missing_free}, missing_alone = "
-                             f"{self.missing_alone}, missing_weight = {self.missing_weight}, expected each in (0, 1]")
+                             f"{self.missing_alone}, missing_weight = {self.missing_weight}, missing_hit_weight = "
+                             f"{self.missing_hit_weight}, expected each in (0, 1]")
         return self
 
     def read_cameras(self, camera) -> tuple[list | None, np.ndarray | None]:

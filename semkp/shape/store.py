@@ -16,6 +16,7 @@ import torch
 
 from semkp import io
 from semkp.errors import SemkpError
+from semkp.shape.cameras import MISSING_WEIGHT
 
 
 def fit_checkpoint(cfg, log: Callable = print) -> str:
@@ -32,6 +33,9 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     build_sigma = check_build_sigma(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
     base = DecoderSettings(heat_fit_peak=str(cfg.get("fit_peak", "local"))).check()   # so is this
     weights = WEIGHTS if cfg.get("weight") in (None, "", "null") else (check_weight(cfg.get("weight")),)
+    if bool(cfg.get("refine_hit_first", False)) and not bool(cfg.get("refine_after_fit", False)):
+        raise SemkpError("refine_hit_first=true needs refine_after_fit=true (it keeps the first tau "
+                         "for the hit keypoints of a tau chosen after the fit)")
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -52,6 +56,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
                                   refine_after_fit=bool(cfg.get("refine_after_fit", False)),
+                                  refine_hit_first=bool(cfg.get("refine_hit_first", False)),
                                   build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)),
                                   weights=weights, cameras=bool(cfg.get("cameras", True)))
     report["fitted_on"] = source
@@ -63,7 +68,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
         update_checkpoint_meta(predictor.path, updates)
     return (f"shape decoder: fitted on {model.n_fit} configurations ({source}); weight "
             f"{settings.weight:g}, missing heat {settings.missing_heat:g}, shape_refine "
-            f"{settings.shape_refine:g} m^2, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak{_share(settings)}), build_sigma {model.build_sigma:g}; "
+            f"{settings.shape_refine:g} m^2{_weights(settings)}, heat_fit {settings.heat_fit:g} m ({settings.heat_fit_peak} peak{_share(settings)}), build_sigma {model.build_sigma:g}; "
             f"validation RMSE {report['val_rmse_cm']}, by shape_refine {report['val_rmse_cm_by_shape_refine']}, "
             f"by heat_fit {report['val_rmse_cm_by_heat_fit']}; floor {model.floor:.4f}; "
             f"{_cameras(settings)}; "
@@ -108,3 +113,11 @@ def rewrite_bundle(path: Path, updates: dict, log: Callable = print) -> None:
         tmp.write_bytes(data)
     with io.atomic_path(prov_path) as tmp:
         tmp.write_text(json.dumps(prov, indent=1) + "\n")
+
+
+def _weights(settings) -> str:
+    """' (lost / hit keypoints weighted W / H)' where tau was chosen after the fit
+    scaled them, else ''."""
+    if settings.missing_weight == MISSING_WEIGHT and settings.missing_hit_weight == 1.0:
+        return ""
+    return f" (lost / hit keypoints weighted {settings.missing_weight:g} / {settings.missing_hit_weight:g})"
