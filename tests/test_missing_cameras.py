@@ -142,6 +142,14 @@ def test_missing_cameras_read_free_peaks_and_leave_an_unsupported_keypoint_to_th
         decode_scan(heat[:, :5], pts, ShapeModel.fit(herd()[:, :5], [4, 3, 2, 1, 0]), s, cams)
     with pytest.raises(SemkpError, match="camera ids for 2 scans, the heat has 1"):
         dec.keypoints(heat[None], pts[None], camera=np.zeros((2, len(pts)), np.int64))
+    # missing_hit_weight: the hit keypoint 1 (loss 0.5, under missing_alone) weighted so too
+    hit = decode_scan(heat, pts, model, replace(s, missing_hit_weight=0.25), cams)
+    np.testing.assert_allclose(hit.keypoints, model.map_refine(X, 1e-3, weights=np.array([0.1, 0.25, 1, 1, 1, 1])),
+                               atol=1e-9)
+    np.testing.assert_array_equal(decode_scan(heat, pts, model, replace(s, missing_hit_weight=0.25), None).keypoints,
+                                  decode_scan(heat, pts, model, s, None).keypoints)   # nothing missing: unchanged
+    with pytest.raises(SemkpError, match="missing_hit_weight = 0.0, expected each in"):
+        replace(s, missing_hit_weight=0.0).check()
     # a checkpoint whose fit blends keeps its blend; the unsupported keypoint is still weighted
     b = settings_with_table(heat_fit_peak="blend", heat_fit_share=0.5)
     blend = fit_searched(heat, pts, d.keypoints, d.placed, 0.2, "blend", share=0.5)

@@ -379,9 +379,25 @@ def test_choose_settings_chooses_tau_again_on_the_fitted_keypoints():
     assert {float(k): v for k, v in report["val_rmse_cm_by_shape_refine_after_fit"].items()} == pytest.approx(by_hand)
     after = min(t for t, r in by_hand.items() if r <= min(by_hand.values()) * 1.01)
     assert settings.shape_refine == report["shape_refine"] == after
+    # with 0 in the grid and within the tolerance, the smallest positive tau is taken (0
+    # would switch the refinement off for the lost and hit keypoints too)
+    _, with0, r0 = choose_settings(herd(), PERM, scans, refine_after_fit=True,
+                                   **{**kw, "shape_refines": (0.0,) + grid})
+    by0 = {float(k): v for k, v in r0["val_rmse_cm_by_shape_refine_after_fit"].items()}
+    pos = {t: v for t, v in by0.items() if t > 0}
+    assert 0.0 in by0 and with0.shape_refine == min(t for t, v in pos.items() if v <= min(pos.values()) * 1.01) > 0
     assert settings.missing_weight == report["missing_weight"] == pytest.approx(min(1.0, 0.1 * after / first))
     assert settings.shape_refine / settings.missing_weight == pytest.approx(first / 0.1) or settings.missing_weight == 1.0
     assert DecoderSettings.from_meta(settings.to_meta()) == settings
+    # without refine_hit_first a hit keypoint keeps weight 1; with it, the first tau's variance
+    assert settings.missing_hit_weight == report["missing_hit_weight"] == 1.0 and not report["refine_hit_first"]
+    assert default.missing_hit_weight == 1.0
+    _, hit, hit_report = choose_settings(herd(), PERM, scans, refine_after_fit=True, refine_hit_first=True, **kw)
+    assert hit_report["refine_hit_first"] and hit.shape_refine == after and hit.missing_weight == settings.missing_weight
+    assert hit.missing_hit_weight == hit_report["missing_hit_weight"] == pytest.approx(min(1.0, after / first))
+    # asked for without refine_after_fit it changes nothing
+    _, alone, _ = choose_settings(herd(), PERM, scans, refine_hit_first=True, **kw)
+    assert alone == default
 
 
 def test_choose_settings_with_the_peak_hole_stores_each_keypoints_reference_support():
@@ -564,6 +580,9 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     r = subprocess.run(base + [f"ckpt={ck}", "weight=-1"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "weight = -1: expected a number >= 0" in r.stderr
+    r = subprocess.run(base + [f"ckpt={ck}", "refine_hit_first=true"], capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "refine_hit_first=true needs refine_after_fit=true" in r.stderr
     r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05",
                                "weight=0.3"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

@@ -234,9 +234,12 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     # (tau_first / missing_weight): its weight scales with tau, the pull the thirteenth
     # test kept tau_first for
     by_tau_after = {float(t): rmse_cm(model.map_refine(X_fit, float(t)), truth) for t in shape_refines}
-    best_after = min(by_tau_after.values())
-    tau_after = min(t for t, r in by_tau_after.items() if r <= best_after * (1.0 + tolerance))
-    if refine_after_fit and tau > 0:
+    # among the positive taus: 0 switches the refinement off for every keypoint, the lost
+    # and hit ones too, whose weights (tau_after / tau_first) would then be 0
+    positive = {t: r for t, r in by_tau_after.items() if t > 0} or by_tau_after
+    best_after = min(positive.values())
+    tau_after = min(t for t, r in positive.items() if r <= best_after * (1.0 + tolerance))
+    if refine_after_fit and tau > 0 and tau_after > 0:
         settings = replace(settings, shape_refine=tau_after,
                            missing_weight=min(1.0, float(base.missing_weight) * tau_after / tau),
                            missing_hit_weight=min(1.0, tau_after / tau) if refine_hit_first else 1.0)
