@@ -499,6 +499,22 @@ def test_annotation_folder_skips_bad_files_with_a_line(tmp_path):
         read_annotation_folder(tmp_path / "nope", 6)
 
 
+def test_a_folders_annotations_of_the_validation_scans_are_left_out():
+    """A folder holding the whole training cohort holds the validation scans' annotations:
+    those (equal within 1e-6 m) are left out of the shape model's fit, the rest kept in
+    order; a folder of only those is refused."""
+    from semkp.shape.fit import without_held_out
+    H = herd(5)
+    val = H[[1, 3]] + 1e-9                                  # the same annotations, read back
+    kept, n = without_held_out(H, val)
+    assert n == 2 and np.array_equal(kept, H[[0, 2, 4]])
+    kept, n = without_held_out(H, H[:1] + 1e-3)             # 1 mm off: another animal
+    assert n == 0 and np.array_equal(kept, H)
+    assert without_held_out(H, H[:0])[1] == 0
+    with pytest.raises(SemkpError, match="every annotation of the folder is one of the validation scans'"):
+        without_held_out(H[[1, 3]], val)
+
+
 # ----------------------------------------------------------------------------- checkpoints
 def test_training_stores_a_decoder_that_predict_uses(tmp_path, tiny_ckpt):
     from semkp.inference import load_model, read_checkpoint
@@ -603,6 +619,16 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     assert len(meta["shape_decoder_fit"]["val_rmse_cm_by_heat_fit"]) == len(HEAT_FIT_GRID)
     assert meta["shape_decoder"]["settings"]["heat_fit"] == meta["shape_decoder_fit"]["heat_fit"]
     assert meta["shape_decoder"]["settings"]["heat_fit_peak"] == meta["shape_decoder_fit"]["heat_fit_peak"] == "local"
+    # annotations= the training cohort's own folder: its validation scans' annotations are left out
+    from semkp.synthetic import load_preset
+    cohort = Path(tiny_ckpt["cache"]) / load_preset("tiny").digest() / "train"
+    r = subprocess.run(base + [f"ckpt={ck}", f"annotations={cohort}", "refine=false", "fit=false"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    n_ann = len(list((cohort / "annotations").glob("*.csv")))
+    n_val = read_checkpoint(ck)["hyper_parameters"]["meta"]["shape_decoder_fit"]["n_val_scans"]
+    assert f"left out {n_val} annotations of {cohort}" in r.stderr and n_val >= 1
+    assert read_checkpoint(ck)["hyper_parameters"]["meta"]["shape_decoder_fit"]["n_fit"] == n_ann - n_val
     r = subprocess.run(base + ["ckpt=pretrained"], capture_output=True, text=True)
     assert r.returncode == 1 and "bundle=true" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run(base + [f"ckpt={tmp_path / 'none.ckpt'}"], capture_output=True, text=True)

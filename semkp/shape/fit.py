@@ -118,6 +118,21 @@ def read_annotation_folder(folder: str | Path, m: int, log: Callable[[str], None
     return np.stack(out).astype(np.float64)
 
 
+def without_held_out(configurations: np.ndarray, held_out: np.ndarray, atol: float = 1e-6) -> tuple[np.ndarray, int]:
+    """configurations (N, m, 3) less every one equal (within atol metres per coordinate)
+    to one of held_out (K, m, 3): the validation scans' own annotations, which a folder
+    holding the whole training cohort contains (the decoder's knobs are chosen on those
+    scans, so a shape model fitted on them would know their answers) -> (the rest, how
+    many were left out). SemkpError when none is left."""
+    if len(held_out) == 0 or len(configurations) == 0:
+        return configurations, 0
+    diff = np.abs(configurations[:, None] - held_out[None]).max(axis=(2, 3))      # (N, K)
+    same = (diff <= atol).any(axis=1)
+    if same.all():
+        raise SemkpError("shape model: every annotation of the folder is one of the validation scans'")
+    return configurations[~same], int(same.sum())
+
+
 def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
     """pred, true (N, m, 3) metres -> RMSE over all keypoints, centimetres."""
     return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, -1))) * 100.0)

@@ -26,7 +26,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.settings import DecoderSettings
     from semkp.shape.fit import (BUILD_SIGMA, WEIGHTS, check_weight, configurations_of, fit_decoder,
-                                 read_annotation_folder)
+                                 read_annotation_folder, without_held_out)
     from semkp.shape.model import check_build_sigma
 
     mirror = bool(cfg.get("mirror", True))
@@ -43,14 +43,18 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
                          "(it is the model installed with semkp)", predictor.path)
     dm = datamodule_for_checkpoint(cfg.data, predictor.meta)
     perm = predictor.schema.flip_permutation
+    if not dm.files.get("val"):
+        raise SemkpError("the data has no validation split to choose the decoder's weight on")
     if cfg.get("annotations") not in (None, ""):
         configs = read_annotation_folder(cfg.annotations, predictor.schema.m, log)
+        configs, held = without_held_out(configs, configurations_of(dm.files["val"]))
+        if held:
+            log(f"shape model: left out {held} annotations of {cfg.annotations} that are the "
+                f"validation scans' (the decoder's knobs are chosen on those scans)")
         source = str(cfg.annotations)
     else:
         configs = configurations_of(dm.files["train"])
         source = "training split"
-    if not dm.files.get("val"):
-        raise SemkpError("the data has no validation split to choose the decoder's weight on")
     floor = cfg.get("floor")
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device, base=base,
                                   floor=None if floor in (None, "", "null") else float(floor),
