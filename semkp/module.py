@@ -76,7 +76,8 @@ class KeypointModule(L.LightningModule):
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
                  shape_refine: bool, shape_fit: bool, shape_build_sigma: float, shape_fit_peak: str,
-                 shape_cameras: bool, shape_refine_after_fit: bool, meta: dict | None = None):
+                 shape_cameras: bool, shape_refine_after_fit: bool, shape_refine_hit_first: bool = False,
+                 meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()
         if scheduler_interval not in ("epoch", "step"):
@@ -84,6 +85,9 @@ class KeypointModule(L.LightningModule):
                              "epoch or step")
         from semkp.shape.heat_fit import check_peak
         check_peak(shape_fit_peak, "model.shape_fit_peak")   # refused now, not when the decoder is fitted after training
+        if shape_refine_hit_first and not shape_refine_after_fit:
+            raise SemkpError("model.shape_refine_hit_first=true needs model.shape_refine_after_fit=true (it keeps "
+                             "the first tau for the hit keypoints of a tau chosen after the fit)")
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
         keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]
@@ -245,6 +249,7 @@ class KeypointModule(L.LightningModule):
                                           heat_fit=bool(self.hparams.shape_fit),
                                           cameras=bool(self.hparams.shape_cameras),
                                           refine_after_fit=bool(self.hparams.shape_refine_after_fit),
+                                          refine_hit_first=bool(self.hparams.shape_refine_hit_first),
                                           build_sigma=check_build_sigma(self.hparams.shape_build_sigma))
         except SemkpError as e:  # e.g. too few training scans: test without test/shape/*
             log.warning("no keypoint shape decoder: %s", e)

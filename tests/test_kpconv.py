@@ -324,7 +324,7 @@ def test_module_adds_the_deformable_regularizer_to_the_training_loss():
                         deform_from_level=0)
         module = KeypointModule(net, partial(torch.optim.SGD, lr=0.01), scheduler=None,
                                 keypoint_names="abcdef", image_every_n_epochs=0, pck_cm=[5.0, 10.0],
-                                log_cloud=False, scheduler_interval="epoch", refine_radius=0.03, shape_decoder=False, shape_refine=False, shape_fit=False, shape_build_sigma=0.0, shape_fit_peak="local", shape_cameras=False, shape_refine_after_fit=False,
+                                log_cloud=False, scheduler_interval="epoch", refine_radius=0.03, shape_decoder=False, shape_refine=False, shape_fit=False, shape_build_sigma=0.0, shape_fit_peak="local", shape_cameras=False, shape_refine_after_fit=False, shape_refine_hit_first=False,
                                 test_mirror=False)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # self.log outside a Trainer

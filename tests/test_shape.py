@@ -652,11 +652,11 @@ def test_training_fits_the_decoder_with_the_heat_fit_peak_it_is_given(tmp_path, 
     from semkp.train import train
     from tests.test_predict import TINY_TRAIN
 
-    def cfg(out, peak):
+    def cfg(out, peak, *more):
         with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
             return compose("train", overrides=[*TINY_TRAIN, f"data.source.cache_dir={tiny_ckpt['cache']}",
                                                f"paths.output_dir={out}", f"model.shape_fit_peak={peak}",
-                                               "trainer.max_epochs=1"])
+                                               "trainer.max_epochs=1", *more])
     train(cfg(tmp_path / "blend", "blend"))
     best = sorted((tmp_path / "blend" / "checkpoints").glob("epoch_*.ckpt"))[0]
     meta = read_checkpoint(best)["hyper_parameters"]["meta"]
@@ -669,3 +669,6 @@ def test_training_fits_the_decoder_with_the_heat_fit_peak_it_is_given(tmp_path, 
     with pytest.raises(SemkpError, match=r"model.shape_fit_peak = 'top', expected one of local, free, hole, blend"):
         train(cfg(tmp_path / "bad", "top"))
     assert not list((tmp_path / "bad").glob("checkpoints/*.ckpt"))
+    with pytest.raises(SemkpError, match=r"model.shape_refine_hit_first=true needs model.shape_refine_after_fit=true"):
+        train(cfg(tmp_path / "bad_hit", "local", "model.shape_refine_hit_first=true"))
+    assert not list((tmp_path / "bad_hit").glob("checkpoints/*.ckpt"))
