@@ -20,8 +20,8 @@ floor: null         # the shape model's isotropic floor (mean shape's unit, ~1.6
 mirror: true        # fit on mirror-averaged validation heats, as inference decodes them (semkp.models.mirror)
 build_sigma: 0.1    # the shape model's covariance widened by a per-axis scale of this sd (aug=all's scale.sigma); 0: the herd's own
 refine: true        # also choose the joint refinement's variance (shape_refine, m^2) on validation; false: none (docs/shape.md)
-refine_after_fit: false  # with refine: choose that variance again after the heat fit, the lost keypoint's weight scaled (tested, not the default; docs/shape.md)
-refine_hit_first: false  # with refine_after_fit: a keypoint the missing-camera reading reads as hit keeps the first variance too (its weight scaled; docs/shape.md)
+refine_after_fit: true   # with refine: choose that variance again after the heat fit, the lost keypoint's weight scaled (the default since the thirty-eighth; docs/shape.md)
+refine_hit_first: true   # with refine_after_fit: a keypoint the missing-camera reading reads as hit keeps the first variance too (its weight scaled; false: the thirty-fifth's, not adopted; docs/shape.md)
 fit: true           # also choose the heat fit's radius (heat_fit, m) on validation, with the refinement's variance; false: none (docs/shape.md)
 fit_peak: local     # the heat fit reads heats against the hottest point near the keypoint (local), with the peak height free (free), free only where a keypoint lost its support (hole), or both blended, the free share chosen on validation (blend; docs/shape.md)
 cameras: true       # also store the rig's camera table from the validation scans, for the missing-camera reading (docs/shape.md); false: none

@@ -13,6 +13,6 @@ shape_fit: true             # ... and the heat fit's radius at that variance (fa
 shape_build_sigma: 0.1      # ... its covariance widened by a per-axis scale of this sd, aug=all's scale.sigma (0: the herd's own; docs/shape.md)
 shape_fit_peak: local       # ... and how that fit reads the heats: local | free | hole | blend (its share chosen on validation; docs/shape.md)
 shape_cameras: true         # ... and store the rig's camera table from the validation scans: a scan that misses cameras is read for it (false: none; docs/shape.md)
-shape_refine_after_fit: false  # ... and choose the joint refinement's variance again after the heat fit, the lost keypoint's weight scaled (tested, not the default: docs/shape.md)
-shape_refine_hit_first: false  # ... with shape_refine_after_fit: a keypoint the missing-camera reading reads as hit keeps the first variance (tested: docs/shape.md)
+shape_refine_after_fit: true   # ... and choose the joint refinement's variance again after the heat fit, the lost keypoint's weight scaled (the default since the thirty-eighth: docs/shape.md)
+shape_refine_hit_first: true   # ... with shape_refine_after_fit: a keypoint the missing-camera reading reads as hit keeps the first variance (false: the thirty-fifth's, not adopted; docs/shape.md)
 scheduler_interval: epoch   # the LR schedule steps per epoch (optim T_max: epochs) or per step (T_max: steps)
