@@ -76,7 +76,7 @@ class KeypointModule(L.LightningModule):
                  pck_cm: Sequence[float], log_cloud: bool, scheduler_interval: str,
                  refine_radius: float, shape_decoder: bool, test_mirror: bool,
                  shape_refine: bool, shape_fit: bool, shape_build_sigma: float, shape_fit_peak: str,
-                 shape_cameras: bool, shape_refine_after_fit: bool, shape_refine_hit_first: bool = False,
+                 shape_cameras: bool, shape_refine_after_fit: bool, shape_refine_hit_first: bool,
                  meta: dict | None = None):
         # The values are conf/model/default.yaml's (and optim/'s); code passes net and meta.
         super().__init__()

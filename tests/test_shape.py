@@ -596,7 +596,8 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     r = subprocess.run(base + [f"ckpt={ck}", "weight=-1"], capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "weight = -1: expected a number >= 0" in r.stderr
-    r = subprocess.run(base + [f"ckpt={ck}", "refine_hit_first=true"], capture_output=True, text=True)
+    r = subprocess.run(base + [f"ckpt={ck}", "refine_after_fit=false", "refine_hit_first=true"],
+                       capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "refine_hit_first=true needs refine_after_fit=true" in r.stderr
     r = subprocess.run(base + [f"ckpt={ck}", "floor=0.02", "refine=true", "fit=true", "build_sigma=0.05",
@@ -607,6 +608,8 @@ def test_shape_cli_refits_a_checkpoint_and_refuses_the_bundle(tmp_path, tiny_ckp
     from semkp.shape.fit import MISSING_HEATS, SHAPE_REFINE_GRID
     meta = read_checkpoint(ck)["hyper_parameters"]["meta"]
     assert meta["shape_decoder_fit"]["floor"] == 0.02
+    # the defaults (conf/shape.yaml): tau chosen again after the fit, the hit keypoints keeping the first
+    assert meta["shape_decoder_fit"]["refine_after_fit"] and meta["shape_decoder_fit"]["refine_hit_first"]
     assert meta["shape_decoder"]["settings"]["weight"] == meta["shape_decoder_fit"]["weight"] == 0.3
     assert list(meta["shape_decoder_fit"]["val_rmse_cm"]) == [f"w=0.3,missing={m:g}" for m in MISSING_HEATS]
     assert meta["shape_decoder"]["model"]["build_sigma"] == meta["shape_decoder_fit"]["build_sigma"] == 0.05
@@ -670,5 +673,5 @@ def test_training_fits_the_decoder_with_the_heat_fit_peak_it_is_given(tmp_path, 
         train(cfg(tmp_path / "bad", "top"))
     assert not list((tmp_path / "bad").glob("checkpoints/*.ckpt"))
     with pytest.raises(SemkpError, match=r"model.shape_refine_hit_first=true needs model.shape_refine_after_fit=true"):
-        train(cfg(tmp_path / "bad_hit", "local", "model.shape_refine_hit_first=true"))
+        train(cfg(tmp_path / "bad_hit", "local", "model.shape_refine_after_fit=false", "model.shape_refine_hit_first=true"))
     assert not list((tmp_path / "bad_hit").glob("checkpoints/*.ckpt"))
