@@ -85,9 +85,9 @@ class KeypointModule(L.LightningModule):
                              "epoch or step")
         from semkp.shape.heat_fit import check_peak
         check_peak(shape_fit_peak, "model.shape_fit_peak")   # refused now, not when the decoder is fitted after training
-        if shape_refine_hit_first and not shape_refine_after_fit:
-            raise SemkpError("model.shape_refine_hit_first=true needs model.shape_refine_after_fit=true (it keeps "
-                             "the first tau for the hit keypoints of a tau chosen after the fit)")
+        from semkp.shape.fit import check_hit_first
+        check_hit_first(shape_refine_after_fit, shape_refine_hit_first,
+                        ("model.shape_refine_after_fit", "model.shape_refine_hit_first"))
         # Plain values only: checkpoints load with torch's weights_only=True, which refuses
         # pickled factories, so the optimiser/scheduler factories stay out of hparams.
         keypoint_names, pck_cm = [str(k) for k in keypoint_names], [float(r) for r in pck_cm]

@@ -21,8 +21,9 @@ import numpy as np
 import torch
 
 from semkp.inference import load_model
+from semkp.shape.fit import rmse_cm as rmse
 from semkp.transfer.collections import REFERENCE
-from stress import rmse, stretched
+from stress import stretched
 
 LOO = 1e-6   # the weight that leaves a keypoint to the others
 

@@ -27,6 +27,7 @@ from semkp.inference import load_model
 from semkp.inference.keypoints import confidence, extract_keypoints
 from semkp.inference.uncertainty import auroc
 from semkp.shape.decode import ShapeDecoder
+from semkp.shape.fit import rmse_cm as rmse
 from semkp.transfer.collections import REFERENCE
 
 FORE, REAR, NECK = (1, 4), (0, 5), 3
@@ -69,10 +70,6 @@ def stretched(points: np.ndarray, heat: np.ndarray, shift: float, hotter: float,
         _, src = tree.query(points[near] - s)
         out[near, j] = np.maximum(heat[near, j], hotter * heat[src, j] * taper)
     return out, p0, c
-
-
-def rmse(X, T):
-    return float(np.sqrt(np.mean(np.sum((np.asarray(X) - np.asarray(T)) ** 2, -1))) * 100)
 
 
 def main(argv) -> int:

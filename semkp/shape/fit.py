@@ -133,6 +133,15 @@ def without_held_out(configurations: np.ndarray, held_out: np.ndarray, atol: flo
     return configurations[~same], int(same.sum())
 
 
+def check_hit_first(after_fit: bool, hit_first: bool, names=("refine_after_fit", "refine_hit_first")) -> None:
+    """Refuse keeping the first tau for the hit keypoints (`hit_first`) without a tau
+    chosen after the fit (`after_fit`): choose_settings would ignore it. `names`: the two
+    options as the caller's config spells them, for the one-line message."""
+    if hit_first and not after_fit:
+        raise SemkpError(f"{names[1]}=true needs {names[0]}=true (it keeps the first tau for the hit "
+                         "keypoints of a tau chosen after the fit)")
+
+
 def rmse_cm(pred: np.ndarray, true: np.ndarray) -> float:
     """pred, true (N, m, 3) metres -> RMSE over all keypoints, centimetres."""
     return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, -1))) * 100.0)
@@ -254,7 +263,7 @@ def choose_settings(configurations: np.ndarray, flip_permutation, scans: Iterabl
     positive = {t: r for t, r in by_tau_after.items() if t > 0} or by_tau_after
     best_after = min(positive.values())
     tau_after = min(t for t, r in positive.items() if r <= best_after * (1.0 + tolerance))
-    if refine_after_fit and tau > 0 and tau_after > 0:
+    if refine_after_fit and tau > 0:   # then the grid has a positive tau, and so tau_after > 0
         settings = replace(settings, shape_refine=tau_after,
                            missing_weight=min(1.0, float(base.missing_weight) * tau_after / tau),
                            missing_hit_weight=min(1.0, tau_after / tau) if refine_hit_first else 1.0)

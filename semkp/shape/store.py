@@ -25,17 +25,16 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     from semkp.data import datamodule_for_checkpoint
     from semkp.inference import load_model, update_checkpoint_meta
     from semkp.shape.settings import DecoderSettings
-    from semkp.shape.fit import (BUILD_SIGMA, WEIGHTS, check_weight, configurations_of, fit_decoder,
-                                 read_annotation_folder, without_held_out)
+    from semkp.shape.fit import (BUILD_SIGMA, WEIGHTS, check_hit_first, check_weight, configurations_of,
+                                 fit_decoder, read_annotation_folder, without_held_out)
     from semkp.shape.model import check_build_sigma
 
     mirror = bool(cfg.get("mirror", True))
     build_sigma = check_build_sigma(cfg.get("build_sigma", BUILD_SIGMA))   # refused before any work
     base = DecoderSettings(heat_fit_peak=str(cfg.get("fit_peak", "local"))).check()   # so is this
     weights = WEIGHTS if cfg.get("weight") in (None, "", "null") else (check_weight(cfg.get("weight")),)
-    if bool(cfg.get("refine_hit_first", False)) and not bool(cfg.get("refine_after_fit", False)):
-        raise SemkpError("refine_hit_first=true needs refine_after_fit=true (it keeps the first tau "
-                         "for the hit keypoints of a tau chosen after the fit)")
+    after_fit, hit_first = bool(cfg.get("refine_after_fit", True)), bool(cfg.get("refine_hit_first", True))
+    check_hit_first(after_fit, hit_first)   # so is this
     predictor = load_model(cfg.ckpt, cfg.get("device", "cpu"), mirror=mirror)
     bundled = pretrained.is_bundled(predictor.path)
     if bundled and not cfg.get("bundle"):
@@ -59,8 +58,7 @@ def fit_checkpoint(cfg, log: Callable = print) -> str:
     decoder, report = fit_decoder(predictor.net, configs, dm.eval_loader("val"), perm, predictor.device, base=base,
                                   floor=None if floor in (None, "", "null") else float(floor),
                                   mirror=mirror, refine=bool(cfg.get("refine", True)),
-                                  refine_after_fit=bool(cfg.get("refine_after_fit", False)),
-                                  refine_hit_first=bool(cfg.get("refine_hit_first", False)),
+                                  refine_after_fit=after_fit, refine_hit_first=hit_first,
                                   build_sigma=build_sigma, heat_fit=bool(cfg.get("fit", True)),
                                   weights=weights, cameras=bool(cfg.get("cameras", True)))
     report["fitted_on"] = source
