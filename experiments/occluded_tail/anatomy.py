@@ -20,6 +20,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from cache import occluded
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan, find_candidates, search
 
@@ -27,15 +28,12 @@ from semkp.shape.decode import decode_scan, find_candidates, search
 def rows_of(dec, cache):
     M, s = dec.model, dec.settings
     out = []
-    for name, key, aff, truth, pts, heat, cam in cache:
-        if key != "occluded":
-            continue
-        j = int(np.flatnonzero(aff)[0])
-        h, p = torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(pts)
-        d = decode_scan(h, p, M, s, cam.astype(np.int64))
+    for name, j, truth, h, p, cam in occluded(cache):
+        pts, heat = p.numpy(), h.numpy()
+        d = decode_scan(h, p, M, s, cam)
         cands = find_candidates(h, p, s)
         ds = search(cands, M, replace(s, shape_refine=0.0))
-        _, loss = s.read_cameras(cam.astype(np.int64))
+        _, loss = s.read_cameras(cam)
         e = np.linalg.norm(d.keypoints[j] - truth[j]) * 100
         es = np.linalg.norm(ds.keypoints[j] - truth[j]) * 100
         cd = np.linalg.norm(cands.positions[j] - truth[j], axis=1) * 100

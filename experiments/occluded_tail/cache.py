@@ -32,6 +32,16 @@ from semkp.robustness.faults import apply_fault, fault_rng
 from semkp.robustness.run import Options
 
 
+def occluded(rows):
+    """The occluded inputs of a cache's rows -> per input (scan name, the occluded keypoint j,
+    truth (m, 3) m, heat (n, m) float32 tensor, points (n, 3) float32 tensor, camera ids (n,)
+    int64), what the decoder takes."""
+    for name, key, aff, truth, pts, heat, cam in rows:
+        if key == "occluded":
+            yield (name, int(np.flatnonzero(aff)[0]), truth, torch.from_numpy(heat.astype(np.float32)),
+                   torch.from_numpy(pts), cam.astype(np.int64))
+
+
 def files_of(root: str, split: str) -> list:
     from pathlib import Path
     from semkp.data import find_scans, split_cohort

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from scipy.optimize import least_squares
 
+from cache import occluded
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan, find_candidates, search
 
@@ -46,12 +47,8 @@ def main(ck, cache_path, ref_path=None):
     s_ref, pk_ref = refs(pickle.load(open(ref_path, "rb")) if ref_path else cache)
     print("s_ref (m)", np.round(s_ref, 3), "peak_ref", np.round(pk_ref, 3))
     out = []
-    for name, key, aff, truth, pts, heat, cam in cache:
-        if key != "occluded":
-            continue
-        j = int(np.flatnonzero(aff)[0])
-        h, p = torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(pts)
-        camj = cam.astype(np.int64)
+    for name, j, truth, h, p, camj in occluded(cache):
+        pts, heat = p.numpy(), h.numpy()
         d = decode_scan(h, p, M, s, camj)
         ds = search(find_candidates(h, p, s), M, replace(s, shape_refine=0.0))
         x0 = ds.keypoints[j]

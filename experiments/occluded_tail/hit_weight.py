@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from cache import occluded
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan
 
@@ -28,8 +29,8 @@ def main(ck, cache_path, *args):
     weights = [float(w) for w in opts.get("weights", "1,0.3,0.1,0.03,0.01").split(",")]
     dec = load_model(ck).decoder
     M, s0 = dec.model, dec.settings
-    occ = [r for r in pickle.load(open(cache_path, "rb")) if r[1] == "occluded"]
-    holes = np.array([np.linalg.norm(r[4] - r[3][np.flatnonzero(r[2])[0]], axis=1).min() * 100 for r in occ])
+    occ = list(occluded(pickle.load(open(cache_path, "rb"))))
+    holes = np.array([np.linalg.norm(p.numpy() - truth[j], axis=1).min() * 100 for _, j, truth, _, p, _ in occ])
     print(f"{ck}: {len(occ)} occluded keypoints; stored missing_hit_weight {s0.missing_hit_weight:g}, "
           f"tau {s0.shape_refine:g}")
     print("| hit weight | RMSE | " + " | ".join(f"hole {lo}-{hi} cm ({int(((holes >= lo) & (holes < hi)).sum())})" for lo, hi in BINS) + " |")
@@ -37,9 +38,8 @@ def main(ck, cache_path, *args):
     for w in weights:
         s = replace(s0, missing_hit_weight=w)
         e = []
-        for name, key, aff, truth, pts, heat, cam in occ:
-            j = int(np.flatnonzero(aff)[0])
-            d = decode_scan(torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(pts), M, s, cam.astype(np.int64))
+        for name, j, truth, h, p, cam in occ:
+            d = decode_scan(h, p, M, s, cam)
             e.append(np.linalg.norm(d.keypoints[j] - truth[j]) * 100)
         e = np.array(e)
         rm = lambda v: float(np.sqrt(np.mean(v ** 2)))
