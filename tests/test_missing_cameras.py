@@ -105,6 +105,15 @@ def test_a_scan_with_every_camera_decodes_as_without_the_reading(model):
         assert got.energy == plain.energy and got.d2 == plain.d2
 
 
+def test_refine_weights_follow_each_keypoints_loss():
+    """A keypoint's weight in the joint refinement by hand: missing_weight from missing_alone
+    on, missing_hit_weight from missing_free, 1 below; nothing missing: None."""
+    s = DecoderSettings(missing_free=0.25, missing_alone=0.8, missing_weight=0.1, missing_hit_weight=0.5)
+    np.testing.assert_array_equal(s.refine_weights(np.array([0.0, 0.249, 0.25, 0.79, 0.8, 1.0])),
+                                  [1.0, 1.0, 0.5, 0.5, 0.1, 0.1])
+    assert s.refine_weights(None) is None
+
+
 def test_missing_cameras_read_free_peaks_and_leave_an_unsupported_keypoint_to_the_shape(model):
     """Camera 3 missing: keypoint 1 (loss 0.5 >= missing_free) fitted with the free peak,
     keypoint 0 (loss 0.9 >= missing_alone) too and weighted missing_weight in the joint

@@ -305,9 +305,7 @@ def decode_scan(heat: torch.Tensor, points: torch.Tensor, model: ShapeModel,
         X = fit_searched(heat, points, d.keypoints, d.placed, settings.heat_fit, settings.heat_fit_peak,
                          settings.support_ref, settings.hole_support, settings.heat_fit_share, with_free)
         X = np.where(free[:, None], X[1], X[0]) if with_free else X
-    weights = None if loss is None else np.where(
-        loss >= float(settings.missing_alone), float(settings.missing_weight),
-        np.where(loss >= float(settings.missing_free), float(settings.missing_hit_weight), 1.0))
+    weights = settings.refine_weights(loss)
     return replace(d, keypoints=model.map_refine(X, float(settings.shape_refine), weights=weights),
                    missing_cameras=missing)
 

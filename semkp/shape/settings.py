@@ -91,6 +91,17 @@ class DecoderSettings:
             return None, None
         return read_missing(self.camera_ids, self.camera_share, camera)
 
+    def refine_weights(self, loss) -> np.ndarray | None:
+        """Each keypoint's observation weight in the joint refinement, from its expected
+        loss (m,) of the missing-camera reading (read_cameras): `missing_weight` where it
+        lost at least `missing_alone` (left to the shape model), `missing_hit_weight` where
+        at least `missing_free` (hit), else 1. None (nothing missing): None, every weight 1."""
+        if loss is None:
+            return None
+        loss = np.asarray(loss, np.float64)
+        return np.where(loss >= float(self.missing_alone), float(self.missing_weight),
+                        np.where(loss >= float(self.missing_free), float(self.missing_hit_weight), 1.0))
+
     def to_meta(self) -> dict:
         return asdict(self)
 
