@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from cache import occluded
+from cache import occluded, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan, find_candidates, search
 
@@ -40,9 +40,9 @@ def rows_of(dec, cache):
         chosen = -1 if ds.placed[j] else int(np.flatnonzero(cands.index[j] == ds.index[j])[0])
         pm = np.linalg.norm(M.place_missing(d.keypoints[None], j)[0] - truth[j]) * 100
         pt = np.linalg.norm(M.place_missing(truth[None], j)[0] - truth[j]) * 100
-        hole = float(np.linalg.norm(pts - truth[j], axis=1).min() * 100)
-        hj = heat[:, j].astype(np.float32)
-        rank = int((hj > hj[np.argmin(np.linalg.norm(pts - truth[j], axis=1))]).sum())
+        dist = np.linalg.norm(pts - truth[j], axis=1)
+        hole = float(dist.min() * 100)
+        rank = int((heat[:, j] > heat[np.argmin(dist), j]).sum())
         out.append(dict(scan=name, j=j, err=e, searched=es, placed=bool(ds.placed[j]),
                         loss=float(loss[j]) if loss is not None else 0.0, chosen=chosen,
                         nearest=int(np.argmin(cd)), nearest_cm=float(cd.min()), place_cm=pm, place_true_cm=pt, hole_cm=hole,
@@ -58,7 +58,7 @@ def main(ckpt, cache_path, limit="8"):
     lim = float(limit)
     e = np.array([r["err"] for r in rows])
     big = [r for r in rows if r["err"] > lim]
-    print(f"{ckpt}: {len(rows)} occluded keypoints, RMSE {np.sqrt((e ** 2).mean()):.3f} cm; "
+    print(f"{ckpt}: {len(rows)} occluded keypoints, RMSE {rms(e):.3f} cm; "
           f"{len(big)} beyond {lim:g} cm hold {(e[e > lim] ** 2).sum() / (e ** 2).sum():.2f} of the sum of squares; "
           f"without them {np.sqrt((e[e <= lim] ** 2).sum() / len(e)):.3f}")
     print("scan                 kp  err  searched placed loss chosen nearest(cm) place_cm heat/peak truth_rank")
@@ -68,16 +68,15 @@ def main(ckpt, cache_path, limit="8"):
               f"{r['heat']:.2f}/{r['peak']:.2f}  {r['truth_rank']}")
     print("| nearest remaining point to the truth | keypoints | decoder RMSE | placed from the true other five | the better of the two (oracle) | share of the decoder's sum of squares |")
     print("|---|---|---|---|---|---|")
-    rm = lambda v: float(np.sqrt(np.mean(np.square(v)))) if len(v) else float("nan")
     for lo, hi in ((0, 1), (1, 2), (2, 4), (4, 100)):
         b = [r for r in rows if lo <= r["hole_cm"] < hi]
         de, pt = np.array([r["err"] for r in b]), np.array([r["place_true_cm"] for r in b])
-        print(f"| {lo}-{hi} cm | {len(b)} | {rm(de):.2f} | {rm(pt):.2f} | {rm(np.minimum(de, pt)):.2f} | "
+        print(f"| {lo}-{hi} cm | {len(b)} | {rms(de):.2f} | {rms(pt):.2f} | {rms(np.minimum(de, pt)):.2f} | "
               f"{(de ** 2).sum() / (e ** 2).sum():.2f} |")
     by = {}
     for r in rows:
         by.setdefault(r["j"], []).append(r["err"])
-    print("per keypoint RMSE:", {j: round(float(np.sqrt(np.mean(np.square(v)))), 2) for j, v in sorted(by.items())})
+    print("per keypoint RMSE:", {j: round(rms(v), 2) for j, v in sorted(by.items())})
     return rows
 
 

@@ -3,11 +3,11 @@ cameras dropped (robustness's drop_keypoint, "2 cameras"), with the camera ids t
 decoder's missing-camera reading needs, so that decoders can be compared without the
 network.
 
-    python experiments/occluded_tail/cache.py CKPT SPLIT OUT.pkl [ROOT]   # SPLIT: val or test
+    python experiments/occluded_tail/cache.py CKPT SPLIT OUT.pkl [OVERRIDE ...]   # SPLIT: val or test
 
-ROOT: another data root (e.g. the walk_v5 data set's cache folder) instead of the
-checkpoint's default data; its `val` is the validation part of ROOT's train cohort, as
-training holds it out (semkp.data.split_cohort, conf/split/full.yaml: 10 %, seed 0).
+OVERRIDEs go to conf/robustness.yaml's data, as for `python -m semkp.robustness`, e.g.
+`synthetic@data.source.generator=walk_v5` for the walking herd's data set; its splits are
+then the ones training holds out (semkp.data's DataModule).
 
 Each input as robustness makes it (conf/robustness.yaml's seed and fault settings; the
 input rows of semkp.inference, the mirror-averaged heat):
@@ -42,22 +42,20 @@ def occluded(rows):
                    torch.from_numpy(pts), cam.astype(np.int64))
 
 
-def files_of(root: str, split: str) -> list:
-    from pathlib import Path
-    from semkp.data import find_scans, split_cohort
-    if split == "val":
-        return split_cohort(find_scans(Path(root) / "train" / io.PREPROCESSED), None, 0.1, 0)[1]
-    return find_scans(Path(root) / split / io.PREPROCESSED)
+def rms(errors) -> float:
+    """errors (N,) cm -> their root mean square (NaN for none)."""
+    e = np.asarray(errors, np.float64)
+    return float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
 
 
-def main(ckpt: str, split: str, out: str, root: str | None = None) -> None:
+def main(ckpt: str, split: str, out: str, *overrides: str) -> None:
     torch.set_num_threads(1)
     pred = load_model(ckpt)
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose("robustness", overrides=["progress=false", "faults=drop_keypoint"])
+        cfg = compose("robustness", overrides=["progress=false", "faults=drop_keypoint", *overrides])
     opt = Options.from_config(cfg, pred.schema)
     fault = next(f for f in opt.faults if f.severity == "2 cameras")
-    files = files_of(root, split) if root else datamodule_for_checkpoint(cfg.data, pred.meta).files[split]
+    files = datamodule_for_checkpoint(cfg.data, pred.meta).files[split]
     rows = []
     for path in files:
         scan = io.read_npz(path)
@@ -78,4 +76,4 @@ def main(ckpt: str, split: str, out: str, root: str | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:5])
+    main(*sys.argv[1:])

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from scipy.optimize import least_squares
 
-from cache import occluded
+from cache import occluded, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan, find_candidates, search
 
@@ -49,7 +49,10 @@ def main(ck, cache_path, ref_path=None):
     out = []
     for name, j, truth, h, p, camj in occluded(cache):
         pts, heat = p.numpy(), h.numpy()
-        d = decode_scan(h, p, M, s, camj)
+        # the decoder's fitted keypoints before the joint refinement, and its answer from them
+        Xf = decode_scan(h, p, M, replace(s, shape_refine=0.0), camj).keypoints
+        w = s.refine_weights(s.read_cameras(camj)[1])
+        X = M.map_refine(Xf, float(s.shape_refine), weights=w)
         ds = search(find_candidates(h, p, s), M, replace(s, shape_refine=0.0))
         x0 = ds.keypoints[j]
         hj = heat[:, j].astype(np.float64)
@@ -61,21 +64,16 @@ def main(ck, cache_path, ref_path=None):
         else:
             xc = x0
         # the decoder with the calibrated fit for j: its fitted keypoints with j replaced, refined
-        X = d.keypoints.copy()
-        _, loss = s.read_cameras(camj)
-        Xf = decode_scan(h, p, M, replace(s, shape_refine=0.0), camj).keypoints  # fitted, unrefined
         Xf[j] = xc
-        w = np.where(loss >= s.missing_alone, s.missing_weight, np.where(loss >= s.missing_free, s.missing_hit_weight, 1.0))
         Xr = M.map_refine(Xf, float(s.shape_refine), weights=w)
         e = lambda x: float(np.linalg.norm(x - truth[j]) * 100)
         out.append((e(X[j]), e(xc), e(Xr[j]), e(x0)))
     o = np.array(out)
-    rm = lambda v: float(np.sqrt(np.mean(v ** 2)))
-    print(f"{len(o)} occluded: decoder {rm(o[:, 0]):.3f}, calibrated fit alone {rm(o[:, 1]):.3f}, "
-          f"calibrated + refinement {rm(o[:, 2]):.3f}, searched {rm(o[:, 3]):.3f} cm")
+    print(f"{len(o)} occluded: decoder {rms(o[:, 0]):.3f}, calibrated fit alone {rms(o[:, 1]):.3f}, "
+          f"calibrated + refinement {rms(o[:, 2]):.3f}, searched {rms(o[:, 3]):.3f} cm")
     tail = o[:, 0] > 8
-    print(f"the decoder's {tail.sum()} beyond 8 cm: decoder {rm(o[tail, 0]):.2f}, calibrated + refinement {rm(o[tail, 2]):.2f}; "
-          f"the rest: {rm(o[~tail, 0]):.2f} -> {rm(o[~tail, 2]):.2f}")
+    print(f"the decoder's {tail.sum()} beyond 8 cm: decoder {rms(o[tail, 0]):.2f}, calibrated + refinement {rms(o[tail, 2]):.2f}; "
+          f"the rest: {rms(o[~tail, 0]):.2f} -> {rms(o[~tail, 2]):.2f}")
 
 
 if __name__ == "__main__":

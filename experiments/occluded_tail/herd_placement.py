@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from semkp.scan import CATTLE
-from semkp.shape.fit import BUILD_SIGMA, FLOOR_RANGE
+from semkp.shape.fit import BUILD_SIGMA, FLOOR_RANGE, rmse_cm
 from semkp.shape.model import ShapeModel
 from semkp.synthetic.body import build_body
 from semkp.synthetic.collection import draw_collection
@@ -41,7 +41,7 @@ def main(n_train: int = 274, n_test: int = 136) -> None:
     print("|---|---|" + "---|" * 6)
     for tp, (_, te) in data.items():
         for mp, M in models.items():
-            e = [np.sqrt(np.mean(np.sum((M.place_missing(te, j) - te[:, j]) ** 2, -1))) * 100 for j in range(6)]
+            e = [rmse_cm(M.place_missing(te, j)[:, None], te[:, j, None]) for j in range(6)]
             print(f"| {tp} | {mp} | " + " | ".join(f"{v:.2f}" for v in e) + " |")
 
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from cache import occluded
+from cache import occluded, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan
 
@@ -42,8 +42,7 @@ def main(ck, cache_path, *args):
             d = decode_scan(h, p, M, s, cam)
             e.append(np.linalg.norm(d.keypoints[j] - truth[j]) * 100)
         e = np.array(e)
-        rm = lambda v: float(np.sqrt(np.mean(v ** 2)))
-        print(f"| {w:g} | {rm(e):.3f} | " + " | ".join(f"{rm(e[(holes >= lo) & (holes < hi)]):.2f}" for lo, hi in BINS) + " |")
+        print(f"| {w:g} | {rms(e):.3f} | " + " | ".join(f"{rms(e[(holes >= lo) & (holes < hi)]):.2f}" for lo, hi in BINS) + " |")
 
 
 if __name__ == "__main__":

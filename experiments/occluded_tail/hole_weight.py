@@ -18,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from cache import rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan
 from semkp.shape.heat_fit import SUPPORT_RADIUS
@@ -27,15 +28,15 @@ WS = (0.3, 0.1, 0.03)
 
 
 def fitted(dec, rows):
-    """Per input: (key, j or None, truth, X fitted unrefined (m, 3), weights (m,) stored, support (m,))."""
+    """Per input: (key, j or None, truth, X fitted unrefined (m, 3), the stored weights (m,)
+    (None where nothing is missing), hit (m,) bool, support (m,))."""
     M, s = dec.model, dec.settings
     out = []
     for name, key, aff, truth, pts, heat, cam in rows:
         h, p, c = torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(pts), cam.astype(np.int64)
         X = decode_scan(h, p, M, replace(s, shape_refine=0.0), c).keypoints
         _, loss = s.read_cameras(c)
-        w = np.ones(len(X)) if loss is None else np.where(
-            loss >= s.missing_alone, s.missing_weight, np.where(loss >= s.missing_free, s.missing_hit_weight, 1.0))
+        w = s.refine_weights(loss)   # None on a clean input (nothing missing); only occluded ones are scored
         hit = np.zeros(len(X), bool) if loss is None else (loss >= s.missing_free) & (loss < s.missing_alone)
         sup = (np.linalg.norm(pts[None] - X[:, None], axis=-1) < SUPPORT_RADIUS).sum(1).astype(float)
         out.append((key, int(np.flatnonzero(aff)[0]) if key == "occluded" else None, truth, X, w, hit, sup))
@@ -49,7 +50,7 @@ def score(M, tau, rows, ref, t, w_hole):
             continue
         ww = np.where(hit & (sup < t * ref), w_hole, w)
         e.append(np.linalg.norm(M.map_refine(X, tau, weights=ww)[j] - truth[j]) * 100)
-    return float(np.sqrt(np.mean(np.square(e))))
+    return rms(e)
 
 
 def main(ck, val_path, test_path):

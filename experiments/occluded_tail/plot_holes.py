@@ -23,13 +23,13 @@ ARMS = {  # label -> file stem, per model
 def table(stem):
     rows = [l.split("|")[1:-1] for l in (HERE / f"{stem}.txt").read_text().splitlines()
             if l.startswith("| ") and l.split("|")[1].strip().endswith(" cm")]
-    return [float(r[2]) for r in rows], [float(r[3]) for r in rows], [int(r[1]) for r in rows]
+    return [float(r[2]) for r in rows], [float(r[3]) for r in rows]   # decoder, placed from the true others
 
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
 for ax, (model, arms) in zip(axes, ARMS.items()):
     for (label, stem), c in zip(arms, ("tab:gray", "tab:blue", "tab:orange")):
-        dec, place, n = table(stem)
+        dec, place = table(stem)
         ax.plot(BINS, dec, "o-", color=c, label=label)
         if "walking herd's decoder" in label or label.startswith("default"):
             ax.plot(BINS, place, "s:", color=c, alpha=0.8,
