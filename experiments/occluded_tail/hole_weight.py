@@ -53,13 +53,21 @@ def score(M, tau, rows, ref, t, w_hole):
     return rms(e)
 
 
-def main(ck, val_path, test_path):
+def prepared(ck, val_path, test_path):
+    """A checkpoint's decoder and two caches -> (shape model, tau, VAL's and TEST's fitted
+    rows, the reference support (m,): each keypoint's median over VAL's clean inputs);
+    prints them in a line."""
     torch.set_num_threads(1)
     dec = load_model(ck).decoder
     M, tau = dec.model, float(dec.settings.shape_refine)
     val, test = (fitted(dec, pickle.load(open(p, "rb"))) for p in (val_path, test_path))
     ref = np.median(np.stack([r[6] for r in val if r[0] == "clean"]), 0)
     print(f"{ck}: tau {tau:g}, stored hit weight {dec.settings.missing_hit_weight:g}; reference support {ref}")
+    return M, tau, val, test, ref
+
+
+def main(ck, val_path, test_path):
+    M, tau, val, test, ref = prepared(ck, val_path, test_path)
     grid = {(t, w): (score(M, tau, val, ref, t, w), score(M, tau, test, ref, t, w))
             for t in TS for w in (WS if t > 0 else WS[:1])}
     best = min(grid, key=lambda k: grid[k][0])

@@ -13,15 +13,12 @@ clean validation inputs) is weighted 1, as on a complete scan. `t` is chosen on 
 occluded keypoints (the lowest RMSE), then TEST is scored at every `t`; the clean inputs
 (some of which miss a camera's frame) are scored too, as the rule touches them.
 """
-import pickle
 import sys
 
 import numpy as np
-import torch
 
 from cache import rms
-from hole_weight import fitted
-from semkp.inference import load_model
+from hole_weight import prepared
 
 TS = (np.inf, 1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1)   # inf: never (the stored decoder)
 
@@ -40,12 +37,7 @@ def score(M, tau, rows, ref, t):
 
 
 def main(ck, val_path, test_path):
-    torch.set_num_threads(1)
-    dec = load_model(ck).decoder
-    M, tau = dec.model, float(dec.settings.shape_refine)
-    val, test = (fitted(dec, pickle.load(open(p, "rb"))) for p in (val_path, test_path))
-    ref = np.median(np.stack([r[6] for r in val if r[0] == "clean"]), 0)
-    print(f"{ck}: tau {tau:g}, stored hit weight {dec.settings.missing_hit_weight:g}; reference support {ref}")
+    M, tau, val, test, ref = prepared(ck, val_path, test_path)
     grid = {t: (score(M, tau, val, ref, t), score(M, tau, test, ref, t)) for t in TS}
     best = min(grid, key=lambda t: grid[t][0][0])
     print("| t | validation occluded / clean RMSE | test occluded / clean RMSE | test x clean |")
