@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from cache import occluded, rms
+from cache import HOLE_BINS, occluded, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan, find_candidates, search
 
@@ -68,7 +68,7 @@ def main(ckpt, cache_path, limit="8"):
               f"{r['heat']:.2f}/{r['peak']:.2f}  {r['truth_rank']}")
     print("| nearest remaining point to the truth | keypoints | decoder RMSE | placed from the true other five | the better of the two (oracle) | share of the decoder's sum of squares |")
     print("|---|---|---|---|---|---|")
-    for lo, hi in ((0, 1), (1, 2), (2, 4), (4, 100)):
+    for lo, hi in HOLE_BINS:
         b = [r for r in rows if lo <= r["hole_cm"] < hi]
         de, pt = np.array([r["err"] for r in b]), np.array([r["place_true_cm"] for r in b])
         print(f"| {lo}-{hi} cm | {len(b)} | {rms(de):.2f} | {rms(pt):.2f} | {rms(np.minimum(de, pt)):.2f} | "

@@ -42,6 +42,10 @@ def occluded(rows):
                    torch.from_numpy(pts), cam.astype(np.int64))
 
 
+# the size of an occluded keypoint's hole, cm: the nearest remaining point to the truth
+HOLE_BINS = ((0, 1), (1, 2), (2, 4), (4, 100))
+
+
 def rms(errors) -> float:
     """errors (N,) cm -> their root mean square (NaN for none)."""
     e = np.asarray(errors, np.float64)

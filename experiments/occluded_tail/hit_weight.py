@@ -16,11 +16,9 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from cache import occluded, rms
+from cache import HOLE_BINS, occluded, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan
-
-BINS = ((0, 1), (1, 2), (2, 4), (4, 100))
 
 
 def main(ck, cache_path, *args):
@@ -33,8 +31,8 @@ def main(ck, cache_path, *args):
     holes = np.array([np.linalg.norm(p.numpy() - truth[j], axis=1).min() * 100 for _, j, truth, _, p, _ in occ])
     print(f"{ck}: {len(occ)} occluded keypoints; stored missing_hit_weight {s0.missing_hit_weight:g}, "
           f"tau {s0.shape_refine:g}")
-    print("| hit weight | RMSE | " + " | ".join(f"hole {lo}-{hi} cm ({int(((holes >= lo) & (holes < hi)).sum())})" for lo, hi in BINS) + " |")
-    print("|---|---|" + "---|" * len(BINS))
+    print("| hit weight | RMSE | " + " | ".join(f"hole {lo}-{hi} cm ({int(((holes >= lo) & (holes < hi)).sum())})" for lo, hi in HOLE_BINS) + " |")
+    print("|---|---|" + "---|" * len(HOLE_BINS))
     for w in weights:
         s = replace(s0, missing_hit_weight=w)
         e = []
@@ -42,7 +40,7 @@ def main(ck, cache_path, *args):
             d = decode_scan(h, p, M, s, cam)
             e.append(np.linalg.norm(d.keypoints[j] - truth[j]) * 100)
         e = np.array(e)
-        print(f"| {w:g} | {rms(e):.3f} | " + " | ".join(f"{rms(e[(holes >= lo) & (holes < hi)]):.2f}" for lo, hi in BINS) + " |")
+        print(f"| {w:g} | {rms(e):.3f} | " + " | ".join(f"{rms(e[(holes >= lo) & (holes < hi)]):.2f}" for lo, hi in HOLE_BINS) + " |")
 
 
 if __name__ == "__main__":

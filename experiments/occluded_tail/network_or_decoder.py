@@ -18,11 +18,11 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from cache import rms
+from cache import HOLE_BINS, rms
 from semkp.inference import load_model
 from semkp.shape.decode import decode_scan
 
-BINS = ((0, 1), (1, 2), (2, 4), (4, 100), (0, 100))
+BINS = (*HOLE_BINS, (0, 100))   # the last: all
 COLUMNS = ("its own heat, reading on (as shipped)", "the clean input's heat on the same points, reading on",
            "its own heat, reading off", "the clean input's heat on the same points, reading off",
            "the same keypoint on the clean scan (as shipped)")
@@ -32,6 +32,7 @@ def errors(dec, rows):
     """-> (N, 7): keypoint j, hole cm, then the five columns' errors cm, one row per occluded input."""
     M, s = dec.model, dec.settings
     clean = {r[0]: r for r in rows if r[1] == "clean"}
+    trees = {name: cKDTree(r[4]) for name, r in clean.items()}   # one per scan, for its m inputs
     on_clean = {}
     for name, (_, _, _, truth, pts, heat, cam) in clean.items():
         d = decode_scan(torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(pts), M, s, cam.astype(np.int64))
@@ -42,7 +43,7 @@ def errors(dec, rows):
             continue
         j = int(np.flatnonzero(aff)[0])
         c = clean[name]
-        gap, idx = cKDTree(c[4]).query(pts)
+        gap, idx = trees[name].query(pts)
         if gap.max() > 1e-6:
             raise SystemExit(f"{name}: an occluded input's point is not in its clean input ({gap.max():.2e} m)")
         own, seen = torch.from_numpy(heat.astype(np.float32)), torch.from_numpy(c[5][idx].astype(np.float32))

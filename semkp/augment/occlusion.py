@@ -69,6 +69,17 @@ def draw_occlusion(scan: Scan, rng: np.random.Generator, part: Mapping
     return j, ids
 
 
+def occlusion_rows(scan: Scan, rng: np.random.Generator, part: Mapping) -> np.ndarray | None:
+    """The rows (k,) int64 of `scan` left once the drawn keypoint's main cameras are
+    dropped (draw_occlusion with `part`, the config's occlusion entry), or None when
+    nothing is drawn."""
+    drawn = draw_occlusion(scan, rng, part)
+    if drawn is None:
+        return None
+    ids = np.unique(np.asarray(drawn[1], dtype=np.int64))  # camera_rows wants them sorted
+    return np.flatnonzero(camera_rows(ids, scan.camera) == ids.size)
+
+
 def augment_occlusion(scan: Scan, target: np.ndarray, rng: np.random.Generator,
                       cfg: Mapping | None) -> tuple[Scan, np.ndarray]:
     """(scan, target (n, m)) -> the same without the drawn keypoint's main cameras'
@@ -76,10 +87,8 @@ def augment_occlusion(scan: Scan, target: np.ndarray, rng: np.random.Generator,
     part = check_config(cfg)["occlusion"]
     if not part["enabled"]:
         return scan, target
-    drawn = draw_occlusion(scan, rng, part)
-    if drawn is None:
+    keep = occlusion_rows(scan, rng, part)
+    if keep is None:
         return scan, target
-    ids = np.unique(np.asarray(drawn[1], dtype=np.int64))  # camera_rows wants them sorted
-    keep = np.flatnonzero(camera_rows(ids, scan.camera) == ids.size)
     return scan.select(keep), target[keep]
 

@@ -24,29 +24,28 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from semkp.augment.occlusion import draw_occlusion
+from semkp.augment.occlusion import occlusion_rows
 from semkp.cli import CONF_DIR
 from semkp.data import ScanDataset, datamodule_for_checkpoint, draw_points
 from semkp.inference import load_model
 from semkp.scan import Scan
 
-OCCLUSION = {"prob": 0.5, "cameras": [1, 2], "radius": 0.10}   # conf/aug/none.yaml's
 BATCH, LR, WEIGHT_DECAY, SEED = 4, 1e-4, 1e-4, 0
 
 
 def sample(ds: ScanDataset, teacher, epoch: int, index: int, n_points: int):
-    """One training sample -> (points (k, 3), target (k, m), the frozen heat (k, m)) tensors."""
+    """One training sample -> (points (k, 3), target (k, m), the frozen heat (k, m)) tensors;
+    the occlusion drawn as aug=all_occlusion would (ds.aug's occlusion entry: prob 0.5, 1 or
+    2 cameras, radius 0.10 m), though the dataset itself leaves it off."""
     item = ds[(epoch, index)]   # augmented and target-updated, every point (train_points None)
     pts = torch.from_numpy(item["points"])
     with torch.inference_mode():
         frozen = teacher(pts[None])[0].float()
     rng = np.random.default_rng([SEED, epoch, index, 7])
-    keep = np.arange(len(pts))
     scan = Scan(points=item["points"], camera=item["camera"], keypoints=item["keypoints"],
                 keypoint_index=item["keypoint_index"], name=item["name"])
-    drawn = draw_occlusion(scan, rng, OCCLUSION)
-    if drawn is not None:
-        keep = np.flatnonzero(~np.isin(item["camera"], drawn[1]))
+    keep = occlusion_rows(scan, rng, ds.aug["occlusion"])
+    keep = np.arange(len(pts)) if keep is None else keep
     rows = keep[draw_points(rng, len(keep), n_points)]
     return pts[rows], torch.from_numpy(item["target"][rows]), frozen[rows]
 
